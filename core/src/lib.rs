@@ -1,0 +1,25 @@
+//! Shared math of the collision-imminent steering (CIS) stack.
+//!
+//! Everything here is plain computation with no middleware: the 3-DoF
+//! bicycle model of the seed paper (read with `READING-NOTES.md`), its RK4
+//! integrator, steady cornering, the drivable tube of quadrangles, the seed
+//! road generator and the independent plan verifier. The planner and the
+//! simulator both use this one model.
+
+pub mod horizon;
+pub mod lane;
+pub mod model;
+pub mod params;
+pub mod rk4;
+pub mod road;
+pub mod state;
+pub mod steady;
+pub mod tube;
+pub mod verify;
+
+pub use horizon::Horizon;
+pub use lane::LaneCentre;
+pub use params::{SteeringLimits, TireParams, VehicleParams};
+pub use state::StateVector;
+pub use tube::{DrivableTube, TubeError};
+pub use verify::{Verdict, VerifierTolerances, Violation};

@@ -1,0 +1,93 @@
+//! Vehicle, tire and steering parameters (Tables I and II of the seed).
+
+use serde::{Deserialize, Serialize};
+
+/// Standard gravity, m/s^2. Table I's "vertical forces" are axle loads in kg.
+pub const GRAVITY_M_S2: f64 = 9.81;
+
+/// Single-axle Pacejka curve `F_y = mu F_z sin(C atan(B tan(alpha)))` (eq. 4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TireParams {
+    pub friction_mu: f64,
+    pub stiffness_b: f64,
+    pub shape_c: f64,
+}
+
+impl Default for TireParams {
+    fn default() -> Self {
+        Self {
+            friction_mu: 0.8,
+            stiffness_b: 13.0,
+            shape_c: 1.285,
+        }
+    }
+}
+
+/// Parameters of the 3-DoF bicycle model (2018 BMW 740i, Table I).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VehicleParams {
+    pub mass_kg: f64,
+    pub yaw_inertia_kg_m2: f64,
+    /// Distance from the CG forward to the front axle, m (positive).
+    pub front_axle_m: f64,
+    /// Distance from the CG back to the rear axle, m (positive). Table I
+    /// prints it signed (-1.64 m); see [`VehicleParams::rear_axle_position_m`].
+    pub rear_axle_m: f64,
+    /// Front axle load, kg (Table I's 1016; the force is this times g).
+    pub front_axle_load_kg: f64,
+    /// Rear axle load, kg (Table I's 966).
+    pub rear_axle_load_kg: f64,
+    pub width_m: f64,
+    pub tire: TireParams,
+}
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        Self {
+            mass_kg: 1982.0,
+            yaw_inertia_kg_m2: 4892.0,
+            front_axle_m: 1.56,
+            rear_axle_m: 1.64,
+            front_axle_load_kg: 1016.0,
+            rear_axle_load_kg: 966.0,
+            width_m: 1.9,
+            tire: TireParams::default(),
+        }
+    }
+}
+
+impl VehicleParams {
+    /// Signed position of the rear axle along the body x axis (-1.64 m): the
+    /// value eqs. (4) and (12) use. The yaw equation (3) uses the positive arm.
+    pub fn rear_axle_position_m(&self) -> f64 {
+        -self.rear_axle_m
+    }
+
+    pub fn front_normal_force_n(&self) -> f64 {
+        self.front_axle_load_kg * GRAVITY_M_S2
+    }
+
+    pub fn rear_normal_force_n(&self) -> f64 {
+        self.rear_axle_load_kg * GRAVITY_M_S2
+    }
+}
+
+/// Steering angle and rate limits (Sec. III-F).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SteeringLimits {
+    pub front_max_rad: f64,
+    pub front_rate_max_rad_s: f64,
+    pub rear_max_rad: f64,
+    pub rear_rate_max_rad_s: f64,
+}
+
+impl Default for SteeringLimits {
+    fn default() -> Self {
+        Self {
+            front_max_rad: 35f64.to_radians(),
+            front_rate_max_rad_s: 70f64.to_radians(),
+            rear_max_rad: 10f64.to_radians(),
+            rear_rate_max_rad_s: 35f64.to_radians(),
+        }
+    }
+}

@@ -1,0 +1,352 @@
+//! Generator of the seed's test road (Sec. II, Fig. 2): two lanes on a
+//! circular curve (or a straight road), an obstacle in the host lane, and the
+//! drivable tube for a lane change around it. The tube edges are squeezed by
+//! half the car's width plus the margin sigma (the reading notes' fix).
+//!
+//! Frame: the car's CG at the origin heading +x. A right-hand (clockwise)
+//! curve is centred at (0, -r); its left lane is the outside one.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_PI_2;
+
+use crate::lane::LaneCentre;
+use crate::params::VehicleParams;
+use crate::state::StateVector;
+use crate::steady::{steady_cornering, SteadyError};
+use crate::tube::{DrivableTube, Point};
+
+/// Direction of the curve as driven.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Turn {
+    /// Clockwise, the seed's curve.
+    Right,
+    Left,
+}
+
+/// Which neighbouring lane the car changes into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaneChangeSide {
+    /// Away from the curve's centre (left on the seed's right-hand curve;
+    /// left on a straight road).
+    Outside,
+    /// Towards the curve's centre (right on a straight road).
+    Inside,
+}
+
+/// Geometry of the generated road and tube.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoadSpec {
+    /// Radius of the host lane's centre, m; `None` for a straight road.
+    pub radius_m: Option<f64>,
+    pub turn: Turn,
+    pub lane_width_m: f64,
+    pub side: LaneChangeSide,
+    /// Obstacle position: arc length along the host lane's centre, m.
+    pub obstacle_m: f64,
+    /// Length of the quadrangle that joins the two-lane and one-lane widths.
+    pub transition_m: f64,
+    /// Extra margin sigma on top of half the car's width, m.
+    pub margin_m: f64,
+    /// Where the tube starts, arc length (negative: behind the car), m.
+    pub start_m: f64,
+    /// Where the tube ends, arc length, m.
+    pub end_m: f64,
+    /// Arc-length step between cross edges, m.
+    pub step_m: f64,
+    /// Speed of the car, m/s.
+    pub speed_m_s: f64,
+}
+
+impl Default for RoadSpec {
+    /// The seed scenario: r = 500 m right-hand curve, 3.7 m lanes, outside
+    /// change, obstacle 55 m ahead, 35 m/s.
+    fn default() -> Self {
+        Self {
+            radius_m: Some(500.0),
+            turn: Turn::Right,
+            lane_width_m: 3.7,
+            side: LaneChangeSide::Outside,
+            obstacle_m: 55.0,
+            transition_m: 1.0,
+            margin_m: 0.5,
+            start_m: -5.0,
+            end_m: 160.0,
+            step_m: 2.0,
+            speed_m_s: 35.0,
+        }
+    }
+}
+
+/// A generated scenario: the tube and where the car starts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    pub spec: RoadSpec,
+    pub tube: DrivableTube,
+    /// Steady cornering on the host lane, at the origin.
+    pub initial_state: StateVector,
+    /// The painted lane lines (unsqueezed), for plots: right edge, middle, left edge.
+    pub lane_lines: Vec<Vec<Point>>,
+    /// Corners of the obstacle's footprint (the host lane's width, 4 m long).
+    pub obstacle: [Point; 4],
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RoadError {
+    #[error("invalid road parameter {name} = {value}: {why}")]
+    BadParameter {
+        name: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+    #[error("no initial steady cornering: {0}")]
+    Steady(#[from] SteadyError),
+}
+
+impl RoadSpec {
+    /// Lateral offset of the target lane's centre from the host lane's, m (+ left).
+    pub fn target_offset_m(&self) -> f64 {
+        let outside_is_left = !(self.radius_m.is_some() && self.turn == Turn::Left);
+        let left = (self.side == LaneChangeSide::Outside) == outside_is_left;
+        if left {
+            self.lane_width_m
+        } else {
+            -self.lane_width_m
+        }
+    }
+
+    /// Point at arc length `s_m` along the host lane's centre, shifted
+    /// `lateral_m` to the left.
+    pub fn point(&self, s_m: f64, lateral_m: f64) -> Point {
+        match self.radius_m {
+            None => [s_m, lateral_m],
+            Some(r) => match self.turn {
+                Turn::Right => {
+                    let angle = FRAC_PI_2 - s_m / r;
+                    [
+                        (r + lateral_m) * angle.cos(),
+                        -r + (r + lateral_m) * angle.sin(),
+                    ]
+                }
+                Turn::Left => {
+                    let angle = -FRAC_PI_2 + s_m / r;
+                    [
+                        (r - lateral_m) * angle.cos(),
+                        r + (r - lateral_m) * angle.sin(),
+                    ]
+                }
+            },
+        }
+    }
+
+    /// Centre line of the lane with the given lateral offset.
+    pub fn lane_centre(&self, lateral_m: f64) -> LaneCentre {
+        match self.radius_m {
+            None => LaneCentre::Line {
+                origin_m: [0.0, lateral_m],
+                heading_rad: 0.0,
+            },
+            Some(r) => match self.turn {
+                Turn::Right => LaneCentre::Arc {
+                    centre_m: [0.0, -r],
+                    radius_m: r + lateral_m,
+                    clockwise: true,
+                },
+                Turn::Left => LaneCentre::Arc {
+                    centre_m: [0.0, r],
+                    radius_m: r - lateral_m,
+                    clockwise: false,
+                },
+            },
+        }
+    }
+
+    fn check(&self) -> Result<(), RoadError> {
+        let bad = |name, value, why| Err(RoadError::BadParameter { name, value, why });
+        if let Some(r) = self.radius_m {
+            if !(r.is_finite() && r > 2.0 * self.lane_width_m) {
+                return bad(
+                    "radius_m",
+                    r,
+                    "must be finite and larger than two lane widths",
+                );
+            }
+        }
+        let positive = [
+            ("lane_width_m", self.lane_width_m),
+            ("transition_m", self.transition_m),
+            ("step_m", self.step_m),
+            ("speed_m_s", self.speed_m_s),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return bad(name, value, "must be positive and finite");
+            }
+        }
+        if !(self.margin_m.is_finite() && self.margin_m >= 0.0) {
+            return bad("margin_m", self.margin_m, "must be non-negative and finite");
+        }
+        if !(self.start_m.is_finite() && self.start_m < 0.0) {
+            return bad(
+                "start_m",
+                self.start_m,
+                "must be negative: the tube starts behind the car",
+            );
+        }
+        if !(self.obstacle_m.is_finite() && self.obstacle_m - self.transition_m > 0.0) {
+            return bad(
+                "obstacle_m",
+                self.obstacle_m,
+                "must lie ahead of the car, beyond the transition",
+            );
+        }
+        if !(self.end_m.is_finite() && self.end_m > self.obstacle_m + self.step_m) {
+            return bad("end_m", self.end_m, "must lie beyond the obstacle");
+        }
+        Ok(())
+    }
+}
+
+/// Builds the scenario: tube, initial state, lane lines and obstacle.
+pub fn generate(spec: &RoadSpec, params: &VehicleParams) -> Result<Scenario, RoadError> {
+    spec.check()?;
+    let squeeze = params.width_m / 2.0 + spec.margin_m;
+    let half = spec.lane_width_m / 2.0;
+    let target = spec.target_offset_m();
+    // Lateral edges of the squeezed drivable space (+ left), before and after the obstacle.
+    let two_lane = (
+        target.min(0.0) - half + squeeze,
+        target.max(0.0) + half - squeeze,
+    );
+    let one_lane = (target - half + squeeze, target + half - squeeze);
+    let transition_start = spec.obstacle_m - spec.transition_m;
+
+    // Even spacing up to the transition, so that only the transition
+    // quadrangle is short.
+    let approach = ((transition_start - spec.start_m) / spec.step_m)
+        .ceil()
+        .max(1.0) as usize;
+    let approach_step = (transition_start - spec.start_m) / approach as f64;
+    let mut stations: Vec<f64> = (0..=approach)
+        .map(|i| spec.start_m + i as f64 * approach_step)
+        .collect();
+    let mut s = spec.obstacle_m;
+    while s < spec.end_m + 1e-9 {
+        stations.push(s);
+        s += spec.step_m;
+    }
+    let (mut left, mut right) = (Vec::new(), Vec::new());
+    for &s in &stations {
+        let (r_edge, l_edge) = if s <= transition_start {
+            two_lane
+        } else {
+            one_lane
+        };
+        right.push(spec.point(s, r_edge));
+        left.push(spec.point(s, l_edge));
+    }
+    let tube = DrivableTube {
+        left,
+        right,
+        target_lane: spec.lane_centre(target),
+    };
+
+    let host = spec.lane_centre(0.0);
+    let steady = steady_cornering(params, spec.speed_m_s, host.curvature_1_m())?;
+    let line = |lateral: f64| -> Vec<Point> {
+        let n = ((spec.end_m - spec.start_m) / spec.step_m).ceil() as usize;
+        (0..=n)
+            .map(|i| spec.point(spec.start_m + i as f64 * spec.step_m, lateral))
+            .collect()
+    };
+    let (low, high) = (target.min(0.0) - half, target.max(0.0) + half);
+    let lane_lines = vec![line(low), line((low + high) / 2.0), line(high)];
+    let obstacle = [
+        spec.point(spec.obstacle_m, -half),
+        spec.point(spec.obstacle_m + 4.0, -half),
+        spec.point(spec.obstacle_m + 4.0, half),
+        spec.point(spec.obstacle_m, half),
+    ];
+    Ok(Scenario {
+        spec: spec.clone(),
+        tube,
+        initial_state: steady.state_at_origin(spec.speed_m_s),
+        lane_lines,
+        obstacle,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tube::{distance, DEFAULT_MAX_QUADRANGLES};
+
+    fn radius(p: Point) -> f64 {
+        p[0].hypot(p[1] + 500.0)
+    }
+
+    #[test]
+    fn seed_tube_matches_the_reading_notes() {
+        let scenario = generate(&RoadSpec::default(), &VehicleParams::default()).unwrap();
+        let tube = &scenario.tube;
+        tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+        // Before the obstacle: right edge 499.60 m, left 504.10 m; after: 503.30 m.
+        assert!((radius(tube.right[0]) - 499.60).abs() < 1e-9);
+        assert!((radius(tube.left[0]) - 504.10).abs() < 1e-9);
+        let last = tube.right.len() - 1;
+        assert!((radius(tube.right[last]) - 503.30).abs() < 1e-9);
+        assert!((radius(tube.left[last]) - 504.10).abs() < 1e-9);
+        // The transition quadrangle is the only one of 1 m.
+        let short: Vec<usize> = (0..tube.quadrangles())
+            .filter(|&k| distance(tube.left[k], tube.left[k + 1]) < 1.5)
+            .collect();
+        assert_eq!(short.len(), 1);
+        tube.check_start([0.0, 0.0], 35.0 * 3.0).unwrap();
+    }
+
+    #[test]
+    fn every_variant_generates_a_valid_tube() {
+        for radius_m in [Some(500.0), Some(250.0), None] {
+            for turn in [Turn::Right, Turn::Left] {
+                for side in [LaneChangeSide::Outside, LaneChangeSide::Inside] {
+                    let spec = RoadSpec {
+                        radius_m,
+                        turn,
+                        side,
+                        ..RoadSpec::default()
+                    };
+                    let scenario = generate(&spec, &VehicleParams::default()).unwrap();
+                    scenario.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+                    scenario.tube.check_start([0.0, 0.0], 105.0).unwrap();
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn outside_is_left_on_a_right_hand_curve() {
+        let spec = RoadSpec::default();
+        assert!(spec.target_offset_m() > 0.0);
+        let inside = RoadSpec {
+            side: LaneChangeSide::Inside,
+            ..spec.clone()
+        };
+        assert!(inside.target_offset_m() < 0.0);
+        let left_curve = RoadSpec {
+            turn: Turn::Left,
+            ..spec
+        };
+        assert!(left_curve.target_offset_m() < 0.0);
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let spec = RoadSpec {
+            step_m: f64::NAN,
+            ..RoadSpec::default()
+        };
+        let err = generate(&spec, &VehicleParams::default()).unwrap_err();
+        assert!(err.to_string().contains("step_m"), "{err}");
+    }
+}

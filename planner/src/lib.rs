@@ -1,0 +1,1 @@
+pub use ipopt_sys as _probe;
