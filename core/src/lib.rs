@@ -6,6 +6,9 @@
 //! road generator and the independent plan verifier. The planner and the
 //! simulator both use this one model.
 
+// Index loops mirror the matrix notation of the numerics.
+#![allow(clippy::needless_range_loop)]
+
 pub mod horizon;
 pub mod lane;
 pub mod model;

@@ -254,7 +254,7 @@ impl DrivableTube {
             }
             k -= 1;
         }
-        while k + 1 <= n && self.has_passed(k + 1, p) {
+        while k < n && self.has_passed(k + 1, p) {
             k += 1;
             if k == n {
                 return Station::After;

@@ -94,7 +94,8 @@ pub struct Violation {
 
 impl Violation {
     pub fn is_violated(&self) -> bool {
-        !(self.excess <= self.tolerance)
+        // NaN counts as violated.
+        self.excess.is_nan() || self.excess > self.tolerance
     }
 }
 
@@ -201,7 +202,7 @@ pub fn verify(
         let (at, excess) = values
             .enumerate()
             .fold((0, f64::NEG_INFINITY), |best, (i, x)| {
-                if !(x <= best.1) {
+                if x.is_nan() || x > best.1 {
                     (i, x)
                 } else {
                     best

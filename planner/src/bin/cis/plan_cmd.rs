@@ -1,0 +1,190 @@
+//! `cis plan`: solve the seed scenario (or a variant), verify, report.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use cis_core::road::{generate, LaneChangeSide, RoadSpec, Turn};
+use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SEED_RHO};
+use clap::{Args, ValueEnum};
+
+use crate::{plot, report};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Scenario {
+    /// The seed paper's curved highway: r = 500 m, 3.7 m lanes, 35 m/s, obstacle 55 m ahead.
+    Seed,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Side {
+    /// Into the lane away from the curve's centre (left on the seed's right-hand curve).
+    Outside,
+    /// Into the lane towards the curve's centre.
+    Inside,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Objective {
+    /// Minimise s with -s <= alpha_i <= s at every point (fast, the default).
+    Epigraph,
+    /// The paper's KS smooth max with rho = 80 on degrees (slow to converge).
+    Ks,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CurveTurn {
+    /// Clockwise, as in the seed.
+    Right,
+    Left,
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// Scenario to plan.
+    #[arg(long, value_enum, default_value = "seed")]
+    scenario: Scenario,
+    /// Steer the rear axle too (four-wheel steering); the default is front only.
+    #[arg(long)]
+    four_wheel: bool,
+    /// Which neighbouring lane to change into.
+    #[arg(long, value_enum, default_value = "outside")]
+    side: Side,
+    /// Radius of the host lane's centre, m.
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 500.0,
+        conflicts_with = "straight"
+    )]
+    radius: f64,
+    /// A straight road instead of the curve.
+    #[arg(long)]
+    straight: bool,
+    /// Direction of the curve.
+    #[arg(long, value_enum, default_value = "right")]
+    turn: CurveTurn,
+    /// Distance to the obstacle along the host lane's centre, m.
+    #[arg(long, value_name = "M", default_value_t = 55.0)]
+    obstacle: f64,
+    /// How the peak slip is minimised.
+    #[arg(long, value_enum, default_value = "epigraph")]
+    objective: Objective,
+    /// Print the plan as one JSON object on stdout (see README for the fields).
+    #[arg(long)]
+    json: bool,
+    /// Write an SVG plot: road, tube, obstacle and trajectory; slips and steering against time.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+}
+
+pub fn run(args: &PlanArgs) -> ExitCode {
+    let spec = RoadSpec {
+        radius_m: (!args.straight).then_some(args.radius),
+        turn: match args.turn {
+            CurveTurn::Right => Turn::Right,
+            CurveTurn::Left => Turn::Left,
+        },
+        side: match args.side {
+            Side::Outside => LaneChangeSide::Outside,
+            Side::Inside => LaneChangeSide::Inside,
+        },
+        obstacle_m: args.obstacle,
+        ..RoadSpec::default()
+    };
+    let options = PlannerOptions::builder()
+        .four_wheel(args.four_wheel)
+        .objective(match args.objective {
+            Objective::Epigraph => ObjectiveForm::Epigraph,
+            Objective::Ks => ObjectiveForm::Ks { rho: SEED_RHO },
+        })
+        .max_iterations(match args.objective {
+            Objective::Epigraph => 500,
+            Objective::Ks => 3000,
+        })
+        .build();
+    let scenario = match generate(&spec, &options.params) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("cis plan: bad scenario: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut planner = match Planner::new(options) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("cis plan: cannot start the solver: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let (plan, failure) = match planner.solve(&scenario.initial_state, &scenario.tube, None) {
+        Ok(plan) => (plan, None),
+        Err(PlanError::Infeasible {
+            rejected, reason, ..
+        }) => (*rejected, Some(reason)),
+        Err(e) => {
+            eprintln!("cis plan: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let params = planner.options().params;
+    if args.json {
+        println!("{}", report::plan_json(&plan, &scenario.tube, &params));
+    } else {
+        print!("{}", report::summary(&plan, &args_label(args)));
+    }
+    if let Some(path) = &args.plot {
+        let points = report::trajectory_points(&plan, &params);
+        let title = format!(
+            "CIS {}: peak slip {:.2} deg ({})",
+            args_label(args),
+            plan.peak_slip_deg,
+            if failure.is_none() {
+                "verified"
+            } else {
+                "REJECTED"
+            }
+        );
+        let data = plot::PlotData {
+            title: &title,
+            lane_lines: &scenario.lane_lines,
+            tube_left: &scenario.tube.left,
+            tube_right: &scenario.tube.right,
+            obstacle: &scenario.obstacle,
+            planned: &points,
+            actual: None,
+            slip_limit_deg: planner.options().verifier.slip_limit_deg,
+        };
+        if let Err(e) = plot::render_svg(path, &data) {
+            eprintln!("cis plan: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    match failure {
+        None => ExitCode::SUCCESS,
+        Some(reason) => {
+            eprintln!("cis plan: infeasible: {reason}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn args_label(args: &PlanArgs) -> String {
+    let road = if args.straight {
+        "straight road".to_owned()
+    } else {
+        format!("r = {} m", args.radius)
+    };
+    let steering = if args.four_wheel {
+        "four-wheel"
+    } else {
+        "front-only"
+    };
+    let side = match args.side {
+        Side::Outside => "outside",
+        Side::Inside => "inside",
+    };
+    format!(
+        "{side} change, {road}, obstacle {} m, {steering}",
+        args.obstacle
+    )
+}

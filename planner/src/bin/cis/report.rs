@@ -1,0 +1,90 @@
+//! Text and JSON reports of a plan.
+
+use cis_core::model::slip_angles_rad;
+use cis_core::state::{DELTA_F, DELTA_R, X, Y};
+use cis_core::{DrivableTube, VehicleParams};
+use cis_planner::Plan;
+use serde_json::{json, Value};
+
+use crate::plot::TrajectoryPoint;
+
+/// The `--json` object: exactly the documented fields.
+pub fn plan_json(plan: &Plan, tube: &DrivableTube, params: &VehicleParams) -> Value {
+    let dt_control_s = 0.1;
+    let step_s = dt_control_s / (plan.states.len() - 1) as f64 * plan.controls.len() as f64;
+    let trajectory: Vec<Value> = plan
+        .states
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let [alpha_f, alpha_r] = slip_angles_rad(params, s);
+            let mut row = vec![i as f64 * step_s];
+            row.extend_from_slice(s);
+            row.push(alpha_f.to_degrees());
+            row.push(alpha_r.to_degrees());
+            json!(row)
+        })
+        .collect();
+    json!({
+        "status": plan.info.status.to_string(),
+        "feasible": plan.feasible(),
+        "peak_slip_deg": plan.peak_slip_deg,
+        "iterations": plan.info.iterations,
+        "solve_ms": plan.solve_ms(),
+        "four_wheel": plan.four_wheel,
+        "dt_control_s": dt_control_s,
+        "initial_state": plan.initial_state.to_vec(),
+        "controls_front_rad_s": plan.controls.iter().map(|c| c[0]).collect::<Vec<_>>(),
+        "controls_rear_rad_s": plan.controls.iter().map(|c| c[1]).collect::<Vec<_>>(),
+        "trajectory": trajectory,
+        "tube": { "left": tube.left, "right": tube.right },
+    })
+}
+
+/// Human-readable summary.
+pub fn summary(plan: &Plan, label: &str) -> String {
+    let verdict = &plan.verdict;
+    let mut out = format!(
+        "cis plan: {label}\n  verdict: {}\n  peak slip: {:.3} deg (front {:.3}, rear {:.3}; limit {:.1})\n  IPOPT: {} in {} iterations, {:.1} ms\n",
+        if plan.feasible() { "FEASIBLE (verified by re-simulation)" } else { "REJECTED by the verifier" },
+        plan.peak_slip_deg,
+        verdict.peak_front_slip_deg,
+        verdict.peak_rear_slip_deg,
+        8.0,
+        plan.info.status,
+        plan.info.iterations,
+        plan.solve_ms(),
+    );
+    out.push_str("  constraint margins (worst point; negative = held):\n");
+    for m in &verdict.margins {
+        out.push_str(&format!(
+            "    {:<24} {:>+12.4e} {:<5} {}\n",
+            format!("{:?}", m.constraint),
+            m.excess,
+            m.constraint.unit(),
+            if m.is_violated() { "VIOLATED" } else { "ok" }
+        ));
+    }
+    out
+}
+
+/// The plot's samples, one per integration point.
+pub fn trajectory_points(plan: &Plan, params: &VehicleParams) -> Vec<TrajectoryPoint> {
+    let step_s = 0.1 * plan.controls.len() as f64 / (plan.states.len() - 1) as f64;
+    plan.states
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let [alpha_f, alpha_r] = slip_angles_rad(params, s);
+            TrajectoryPoint {
+                t_s: i as f64 * step_s,
+                x_m: s[X],
+                y_m: s[Y],
+                alpha_f_deg: alpha_f.to_degrees(),
+                alpha_r_deg: alpha_r.to_degrees(),
+                delta_f_deg: s[DELTA_F].to_degrees(),
+                delta_r_deg: s[DELTA_R].to_degrees(),
+            }
+        })
+        .collect()
+}

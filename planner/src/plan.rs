@@ -1,0 +1,53 @@
+//! The planner's result.
+
+use cis_core::state::{StateVector, SteeringRates};
+use cis_core::Verdict;
+
+use crate::ipopt::{Multipliers, SolveStatus};
+
+/// A planned manoeuvre, checked by the verifier.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub initial_state: StateVector,
+    /// Steering rates `[front, rear]` per 100 ms interval, rad/s.
+    pub controls: Vec<SteeringRates>,
+    /// Predicted states at every 10 ms integration point (301).
+    pub states: Vec<StateVector>,
+    pub four_wheel: bool,
+    /// True peak |slip| over the horizon, by the verifier, degrees.
+    pub peak_slip_deg: f64,
+    /// The verifier's full report; `verdict.feasible` says whether the plan may be used.
+    pub verdict: Verdict,
+    pub info: SolveInfo,
+    pub(crate) warm: WarmStart,
+}
+
+/// Solver statistics of one plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveInfo {
+    pub status: SolveStatus,
+    pub iterations: usize,
+    /// Wall time of the IPOPT call, s.
+    pub solve_time_s: f64,
+    /// The solver's objective: `s` or the KS peak, degrees.
+    pub objective: f64,
+    /// Whether this solve was warm-started.
+    pub warm_started: bool,
+}
+
+/// The final point and multipliers, kept to warm-start the next solve.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct WarmStart {
+    pub x: Vec<f64>,
+    pub multipliers: Multipliers,
+}
+
+impl Plan {
+    pub fn feasible(&self) -> bool {
+        self.verdict.feasible
+    }
+
+    pub fn solve_ms(&self) -> f64 {
+        self.info.solve_time_s * 1e3
+    }
+}

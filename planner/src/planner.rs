@@ -1,0 +1,311 @@
+//! The planner: validates the inputs, builds the OCP, runs IPOPT (cold or
+//! warm-started from the previous plan shifted by one interval) and has the
+//! independent verifier judge the result.
+
+use std::time::Instant;
+
+use cis_core::state::{check_state, StateVector, SteeringRates, U, X, Y};
+use cis_core::steady::steady_cornering;
+use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
+use cis_core::verify::{verify, VerifierSetup};
+use cis_core::DrivableTube;
+
+use crate::error::PlanError;
+use crate::ipopt::{IpoptSolver, Multipliers, OptionValue};
+use crate::ocp::eval::{ensure_values, ProblemData, Workspace};
+use crate::ocp::layout::Layout;
+use crate::ocp::Ocp;
+use crate::options::{IpoptOption, PlannerOptions};
+use crate::plan::{Plan, SolveInfo, WarmStart};
+
+/// A reusable planner: one layout, one workspace and one IPOPT application,
+/// so repeated solves (the MPC loop) reuse all buffers.
+pub struct Planner {
+    options: PlannerOptions,
+    layout: Layout,
+    workspace: Workspace,
+    solver: IpoptSolver,
+    start: Vec<f64>,
+}
+
+impl Planner {
+    pub fn new(options: PlannerOptions) -> Result<Self, PlanError> {
+        let layout = Layout::new(&options);
+        let workspace = Workspace::new(&layout);
+        let solver = IpoptSolver::new(&[
+            (
+                "hessian_approximation",
+                OptionValue::Str("limited-memory".into()),
+            ),
+            ("limited_memory_max_history", OptionValue::Int(20)),
+            ("mu_strategy", OptionValue::Str("adaptive".into())),
+            ("tol", OptionValue::Num(options.tolerance)),
+            (
+                "constr_viol_tol",
+                OptionValue::Num(options.constraint_tolerance),
+            ),
+            ("max_iter", OptionValue::Int(options.max_iterations as i32)),
+            ("print_level", OptionValue::Int(options.print_level)),
+            ("sb", OptionValue::Str("yes".into())),
+        ])?;
+        let mut solver = solver;
+        for (name, value) in &options.ipopt_options {
+            let value = match value {
+                IpoptOption::Str(s) => OptionValue::Str(s.clone()),
+                IpoptOption::Num(v) => OptionValue::Num(*v),
+                IpoptOption::Int(v) => OptionValue::Int(*v),
+            };
+            solver.set_option(name, value)?;
+        }
+        let start = vec![0.0; layout.variables];
+        Ok(Self {
+            options,
+            layout,
+            workspace,
+            solver,
+            start,
+        })
+    }
+
+    pub fn options(&self) -> &PlannerOptions {
+        &self.options
+    }
+
+    /// Plans from `initial_state` in `tube`. With `warm_start`, the previous
+    /// plan shifted by one interval is the initial guess, with its multipliers.
+    pub fn solve(
+        &mut self,
+        initial_state: &StateVector,
+        tube: &DrivableTube,
+        warm_start: Option<&Plan>,
+    ) -> Result<Plan, PlanError> {
+        match warm_start {
+            None => self.solve_from_guess(
+                initial_state,
+                tube,
+                &vec![[0.0, 0.0]; self.layout.intervals],
+            ),
+            Some(previous) => {
+                let (x, multipliers) = self.shifted(previous)?;
+                self.run(initial_state, tube, x, Some(multipliers))
+            }
+        }
+    }
+
+    /// Cold solve from the given steering-rate guess (one per interval).
+    pub fn solve_from_guess(
+        &mut self,
+        initial_state: &StateVector,
+        tube: &DrivableTube,
+        guess: &[SteeringRates],
+    ) -> Result<Plan, PlanError> {
+        if guess.len() != self.layout.intervals || guess.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(PlanError::InvalidWarmStart(format!(
+                "the guess needs {} finite steering-rate pairs, got {}",
+                self.layout.intervals,
+                guess.len()
+            )));
+        }
+        let mut x = vec![0.0; self.layout.variables];
+        for (j, rates) in guess.iter().enumerate() {
+            for axis in 0..self.layout.axes {
+                x[self.layout.control_column(axis, j)] = rates[axis];
+            }
+        }
+        self.run(initial_state, tube, x, None)
+    }
+
+    fn run(
+        &mut self,
+        initial_state: &StateVector,
+        tube: &DrivableTube,
+        mut x: Vec<f64>,
+        multipliers: Option<Multipliers>,
+    ) -> Result<Plan, PlanError> {
+        let started = Instant::now();
+        check_state(initial_state)?;
+        tube.validate(DEFAULT_MAX_QUADRANGLES)?;
+        tube.check_start(
+            [initial_state[X], initial_state[Y]],
+            initial_state[U] * self.options.horizon.duration_s(),
+        )?;
+        let terminal = steady_cornering(
+            &self.options.params,
+            initial_state[U],
+            tube.target_lane.curvature_1_m(),
+        )?;
+        let data = ProblemData::new(&self.options, *initial_state, tube.clone(), terminal);
+        self.workspace.invalidate();
+
+        if self.layout.epigraph && multipliers.is_none() {
+            // Start s at the guess's own peak, inside its bounds.
+            if ensure_values(&self.layout, &data, &mut self.workspace, &x) {
+                let peak = self.workspace_peak_slip_deg();
+                x[self.layout.epigraph_column()] = (peak + 0.1).min(data.slip_limit_deg - 1e-3);
+            }
+        }
+        let warm = multipliers.is_some();
+        self.set_warm_options(warm)?;
+        self.start.copy_from_slice(&x);
+        let deadline = self.options.max_solve_time.map(|limit| started + limit);
+        let mut ocp = Ocp {
+            layout: &self.layout,
+            data: &data,
+            workspace: &mut self.workspace,
+            options: &self.options,
+            start: &self.start,
+            multipliers: multipliers.as_ref(),
+        };
+        let solution = self.solver.solve(&mut ocp, deadline)?;
+
+        let controls: Vec<SteeringRates> = (0..self.layout.intervals)
+            .map(|j| crate::ocp::eval::rates(&self.layout, &solution.x, j))
+            .collect();
+        ensure_values(&self.layout, &data, &mut self.workspace, &solution.x);
+        let setup = VerifierSetup {
+            params: &self.options.params,
+            limits: &self.options.limits,
+            horizon: &self.options.horizon,
+            tube,
+            four_wheel: self.options.four_wheel,
+            tolerances: &self.options.verifier,
+        };
+        let verdict = verify(&setup, initial_state, &controls)?;
+        let plan = Plan {
+            initial_state: *initial_state,
+            controls,
+            states: self.workspace.trajectory.clone(),
+            four_wheel: self.options.four_wheel,
+            peak_slip_deg: verdict.peak_slip_deg,
+            info: SolveInfo {
+                status: solution.status,
+                iterations: solution.iterations,
+                solve_time_s: solution.solve_time_s,
+                objective: solution.objective,
+                warm_started: warm,
+            },
+            verdict,
+            warm: WarmStart {
+                x: solution.x,
+                multipliers: solution.multipliers,
+            },
+        };
+        if plan.verdict.feasible {
+            Ok(plan)
+        } else {
+            let reason = match plan.verdict.largest_violation() {
+                Some(v) => format!("the verifier rejects the plan: {v}"),
+                None => "the verifier rejects the plan".to_owned(),
+            };
+            Err(PlanError::Infeasible {
+                status: plan.info.status,
+                iterations: plan.info.iterations,
+                reason,
+                rejected: Box::new(plan),
+            })
+        }
+    }
+
+    fn workspace_peak_slip_deg(&self) -> f64 {
+        self.workspace
+            .trajectory
+            .iter()
+            .map(|s| {
+                let [f, r] = cis_core::model::slip_angles_rad(&self.options.params, s);
+                f.abs().max(r.abs()).to_degrees()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    fn set_warm_options(&mut self, warm: bool) -> Result<(), PlanError> {
+        let yes_no = if warm { "yes" } else { "no" };
+        self.solver
+            .set_option("warm_start_init_point", OptionValue::Str(yes_no.into()))?;
+        if warm {
+            for name in [
+                "warm_start_bound_push",
+                "warm_start_bound_frac",
+                "warm_start_slack_bound_push",
+                "warm_start_slack_bound_frac",
+                "warm_start_mult_bound_push",
+            ] {
+                self.solver.set_option(name, OptionValue::Num(1e-6))?;
+            }
+            self.solver.set_option("mu_init", OptionValue::Num(1e-4))?;
+        } else {
+            self.solver.set_option("mu_init", OptionValue::Num(0.1))?;
+        }
+        Ok(())
+    }
+
+    /// The previous plan's point and multipliers shifted by one control
+    /// interval (the last interval repeated).
+    fn shifted(&self, previous: &Plan) -> Result<(Vec<f64>, Multipliers), PlanError> {
+        let layout = &self.layout;
+        let warm = &previous.warm;
+        if previous.four_wheel != self.options.four_wheel
+            || warm.x.len() != layout.variables
+            || warm.multipliers.constraints.len() != layout.constraints
+        {
+            return Err(PlanError::InvalidWarmStart(
+                "the previous plan has another formulation".into(),
+            ));
+        }
+        let shift_columns = |v: &[f64]| {
+            let mut out = v.to_vec();
+            for axis in 0..layout.axes {
+                let base = layout.control_column(axis, 0);
+                shift_block(&mut out[base..base + layout.intervals], 1);
+            }
+            out
+        };
+        let x = shift_columns(&warm.x);
+        let mut constraints = warm.multipliers.constraints.clone();
+        let per_point = layout.slip_rows_per_point();
+        if per_point > 0 {
+            shift_block(
+                &mut constraints[layout.slip_start..layout.edge_start],
+                per_point * layout.steps_per_interval,
+            );
+        }
+        if layout.edge_per_point {
+            shift_block(
+                &mut constraints[layout.edge_start..layout.angle_start],
+                2 * layout.steps_per_interval,
+            );
+        }
+        for axis in 0..layout.axes {
+            let start = layout.angle_start + axis * layout.intervals;
+            shift_block(&mut constraints[start..start + layout.intervals], 1);
+        }
+        let multipliers = Multipliers {
+            lower_bounds: shift_columns(&warm.multipliers.lower_bounds),
+            upper_bounds: shift_columns(&warm.multipliers.upper_bounds),
+            constraints,
+        };
+        Ok((x, multipliers))
+    }
+}
+
+/// Moves a block `by` elements towards its start and repeats the last
+/// `by` elements (the last interval's values) at the end.
+fn shift_block(block: &mut [f64], by: usize) {
+    let n = block.len();
+    if by == 0 || n < 2 * by {
+        return;
+    }
+    block.copy_within(by.., 0);
+    for i in n - by..n {
+        block[i] = block[i - by];
+    }
+}
+
+/// One-shot solve with a fresh planner: `solve(initial_state, tube, options, warm_start)`.
+pub fn solve(
+    initial_state: &StateVector,
+    tube: &DrivableTube,
+    options: &PlannerOptions,
+    warm_start: Option<&Plan>,
+) -> Result<Plan, PlanError> {
+    Planner::new(options.clone())?.solve(initial_state, tube, warm_start)
+}
