@@ -9,6 +9,7 @@ packages=(
   pkg-config
   cmake               # builds ipopt-sys's C shim
   g++
+  libopenblas0-serial # optimised BLAS for MUMPS (replaces the reference libblas.so.3); serial: one core per solve
   iproute2            # network namespaces for the multi-host tests
 )
 

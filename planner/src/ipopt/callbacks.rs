@@ -20,6 +20,9 @@ pub(super) trait NlpObject {
     fn objective_gradient(&mut self, x: &[f64], g: &mut [f64]) -> bool;
     fn constraints(&mut self, x: &[f64], g: &mut [f64]) -> bool;
     fn jacobian_values(&mut self, x: &[f64], v: &mut [f64]) -> bool;
+    fn hessian_structure(&self, rows: &mut [i32], cols: &mut [i32]);
+    fn hessian_values(&mut self, x: &[f64], obj_factor: f64, lambda: &[f64], v: &mut [f64])
+        -> bool;
 }
 
 impl<P: Nlp> NlpObject for P {
@@ -49,6 +52,18 @@ impl<P: Nlp> NlpObject for P {
     }
     fn jacobian_values(&mut self, x: &[f64], v: &mut [f64]) -> bool {
         Nlp::jacobian_values(self, x, v)
+    }
+    fn hessian_structure(&self, rows: &mut [i32], cols: &mut [i32]) {
+        Nlp::hessian_structure(self, rows, cols)
+    }
+    fn hessian_values(
+        &mut self,
+        x: &[f64],
+        obj_factor: f64,
+        lambda: &[f64],
+        v: &mut [f64],
+    ) -> bool {
+        Nlp::hessian_values(self, x, obj_factor, lambda, v)
     }
 }
 
@@ -128,7 +143,7 @@ pub(super) unsafe extern "C" fn sizes(
             *n = s.variables as sys::CNLP_Index;
             *m = s.constraints as sys::CNLP_Index;
             *nnz_jac = s.jacobian_nonzeros as sys::CNLP_Index;
-            *nnz_hess = 0;
+            *nnz_hess = s.hessian_nonzeros as sys::CNLP_Index;
         }
         true
     })
@@ -256,22 +271,38 @@ pub(super) unsafe extern "C" fn eval_jac_g(
     })
 }
 
-/// The Hessian is approximated by IPOPT (limited memory); never evaluated.
 pub(super) unsafe extern "C" fn eval_h(
-    _n: sys::CNLP_Index,
-    _x: *const sys::CNLP_Number,
+    n: sys::CNLP_Index,
+    x: *const sys::CNLP_Number,
     _new_x: sys::CNLP_Bool,
-    _obj_factor: sys::CNLP_Number,
-    _m: sys::CNLP_Index,
-    _lambda: *const sys::CNLP_Number,
+    obj_factor: sys::CNLP_Number,
+    m: sys::CNLP_Index,
+    lambda: *const sys::CNLP_Number,
     _new_lambda: sys::CNLP_Bool,
-    _nele: sys::CNLP_Index,
-    _rows: *mut sys::CNLP_Index,
-    _cols: *mut sys::CNLP_Index,
-    _values: *mut sys::CNLP_Number,
-    _user_data: sys::CNLP_UserDataPtr,
+    nele: sys::CNLP_Index,
+    rows: *mut sys::CNLP_Index,
+    cols: *mut sys::CNLP_Index,
+    values: *mut sys::CNLP_Number,
+    user_data: sys::CNLP_UserDataPtr,
 ) -> sys::CNLP_Bool {
-    0
+    with_context(user_data, |c| {
+        if values.is_null() {
+            unsafe {
+                c.nlp
+                    .hessian_structure(slice_mut(rows, nele), slice_mut(cols, nele))
+            };
+            true
+        } else {
+            unsafe {
+                c.nlp.hessian_values(
+                    slice(x, n),
+                    obj_factor,
+                    slice(lambda, m),
+                    slice_mut(values, nele),
+                )
+            }
+        }
+    })
 }
 
 pub(super) unsafe extern "C" fn intermediate(

@@ -22,6 +22,9 @@ pub struct NlpSizes {
     pub variables: usize,
     pub constraints: usize,
     pub jacobian_nonzeros: usize,
+    /// Nonzeros of the lower triangle of the Lagrangian Hessian; 0 when the
+    /// problem leaves the Hessian to IPOPT's limited-memory approximation.
+    pub hessian_nonzeros: usize,
 }
 
 /// Multipliers of a solution, used to warm-start the next solve.
@@ -33,8 +36,9 @@ pub struct Multipliers {
 }
 
 /// A nonlinear program `min f(x) s.t. g_l <= g(x) <= g_u, x_l <= x <= x_u`
-/// with first derivatives (the Hessian is left to IPOPT's quasi-Newton
-/// approximation). Evaluations return `false` when they cannot be done.
+/// with first derivatives and, optionally, a Hessian of the Lagrangian
+/// `obj_factor * f + lambda^T g` (exact or the problem's own approximation).
+/// Evaluations return `false` when they cannot be done.
 pub trait Nlp {
     fn sizes(&self) -> NlpSizes;
     fn bounds(
@@ -54,6 +58,18 @@ pub trait Nlp {
     fn objective_gradient(&mut self, x: &[f64], gradient: &mut [f64]) -> bool;
     fn constraints(&mut self, x: &[f64], g: &mut [f64]) -> bool;
     fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) -> bool;
+    /// Lower-triangle structure of the Hessian (only if `hessian_nonzeros > 0`).
+    fn hessian_structure(&self, _rows: &mut [i32], _cols: &mut [i32]) {}
+    /// Hessian values in the order of [`Nlp::hessian_structure`].
+    fn hessian_values(
+        &mut self,
+        _x: &[f64],
+        _obj_factor: f64,
+        _lambda: &[f64],
+        _values: &mut [f64],
+    ) -> bool {
+        false
+    }
 }
 
 /// An IPOPT option value.

@@ -29,6 +29,7 @@ impl Nlp for Ocp<'_> {
             variables: self.layout.variables,
             constraints: self.layout.constraints,
             jacobian_nonzeros: self.layout.jacobian_nonzeros(),
+            hessian_nonzeros: 0,
         }
     }
 
