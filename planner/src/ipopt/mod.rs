@@ -5,11 +5,17 @@
 //!
 //! Callbacks never unwind into C++: a panic in a callback is caught and
 //! reported to IPOPT as a failed evaluation.
+//!
+//! Debian's IPOPT 3.11 with sequential MUMPS is not thread-safe (two
+//! concurrent solves crash in MUMPS), so every call into IPOPT in this
+//! process holds one global lock. Run planners in separate processes for
+//! parallelism.
 
 mod callbacks;
 mod status;
 
 use std::ffi::CString;
+use std::sync::{Mutex, MutexGuard};
 use std::time::Instant;
 
 use ipopt_sys as sys;
@@ -102,6 +108,17 @@ pub struct Solution {
     pub solve_time_s: f64,
 }
 
+/// Serialises all use of IPOPT and MUMPS in this process.
+static IPOPT_LOCK: Mutex<()> = Mutex::new(());
+
+fn ipopt_lock() -> MutexGuard<'static, ()> {
+    // A panic while holding the lock cannot leave IPOPT half-called (the
+    // callbacks catch panics), so a poisoned lock is still usable.
+    IPOPT_LOCK
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// One IPOPT application for problems of one shape.
 pub struct IpoptSolver {
     problem: sys::CNLP_ProblemPtr,
@@ -115,6 +132,7 @@ impl IpoptSolver {
     /// Creates the IPOPT application and applies `options`.
     pub fn new(options: &[(&str, OptionValue)]) -> Result<Self, IpoptError> {
         let mut problem: sys::CNLP_ProblemPtr = std::ptr::null_mut();
+        let _guard = ipopt_lock();
         // SAFETY: all callbacks are valid `extern "C"` functions; the user
         // data pointer they receive is set anew by every `cnlp_solve` call.
         let status = unsafe {
@@ -137,6 +155,7 @@ impl IpoptSolver {
         }
         // SAFETY: `problem` is valid.
         unsafe { sys::cnlp_set_intermediate_callback(problem, Some(callbacks::intermediate)) };
+        drop(_guard);
         let mut solver = Self {
             problem,
             sizes: None,
@@ -153,6 +172,7 @@ impl IpoptSolver {
             name: name.to_owned(),
             value: value.clone(),
         };
+        let _guard = ipopt_lock();
         let key = CString::new(name).map_err(|_| invalid())?;
         // SAFETY: `self.problem` is valid and the strings are NUL-terminated.
         let accepted = unsafe {
@@ -188,6 +208,7 @@ impl IpoptSolver {
             }
         }
         self.sizes = Some(sizes);
+        let _guard = ipopt_lock();
         let started = Instant::now();
         let mut context = callbacks::Context::new(nlp, deadline);
         // SAFETY: `context` outlives the call; the callbacks cast the pointer
@@ -226,6 +247,7 @@ impl IpoptSolver {
 
 impl Drop for IpoptSolver {
     fn drop(&mut self) {
+        let _guard = ipopt_lock();
         // SAFETY: created by `cnlp_create_problem`, freed once.
         unsafe { sys::cnlp_free_problem(self.problem) };
     }
