@@ -1,1 +1,85 @@
-fn main() {}
+//! Solve-time benchmark of the seed case: cold solves, warm re-solves along
+//! the plan (the MPC loop), and the alternative formulations once each.
+//! Reports medians and p99s. Run on one core, e.g.
+//! `taskset -c 1 cargo bench -p cis-planner`.
+
+use std::time::Instant;
+
+use cis_core::road::{generate, RoadSpec};
+use cis_planner::{ConstraintForm, ObjectiveForm, Plan, PlanError, Planner, PlannerOptions, SEED_RHO};
+
+fn percentile(samples: &mut [f64], q: f64) -> f64 {
+    samples.sort_by(f64::total_cmp);
+    let rank = ((samples.len() as f64 - 1.0) * q).round() as usize;
+    samples[rank]
+}
+
+fn report(name: &str, times_ms: &mut [f64], iterations: &mut [f64], peak: f64) {
+    let n = times_ms.len();
+    let (median, p99) = (percentile(times_ms, 0.5), percentile(times_ms, 0.99));
+    let iters = percentile(iterations, 0.5);
+    println!("{name:<34} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  peak {peak:.3} deg");
+}
+
+fn main() {
+    // `cargo bench` passes --bench; a filter argument is ignored.
+    let samples: usize = std::env::var("CIS_BENCH_SAMPLES").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let options = PlannerOptions::default();
+    let scenario = generate(&RoadSpec::default(), &options.params).expect("seed scenario");
+    let mut planner = Planner::new(options.clone()).expect("planner");
+
+    let (mut cold_ms, mut cold_iters) = (Vec::new(), Vec::new());
+    let mut cold_plan: Option<Plan> = None;
+    for _ in 0..samples {
+        let started = Instant::now();
+        let plan = planner.solve(&scenario.initial_state, &scenario.tube, None).expect("cold solve");
+        cold_ms.push(started.elapsed().as_secs_f64() * 1e3);
+        cold_iters.push(plan.info.iterations as f64);
+        cold_plan = Some(plan);
+    }
+    let cold_plan = cold_plan.expect("at least one sample");
+    report("cold, epigraph (default)", &mut cold_ms, &mut cold_iters, cold_plan.peak_slip_deg);
+
+    // Warm: the state advanced 100 ms along the previous plan, the previous
+    // plan shifted as the initial guess, repeated along the manoeuvre.
+    let (mut warm_ms, mut warm_iters) = (Vec::new(), Vec::new());
+    let mut peak = 0.0;
+    for _ in 0..samples.div_ceil(10) {
+        let mut previous = cold_plan.clone();
+        for _ in 0..10 {
+            let state = previous.states[10];
+            let started = Instant::now();
+            let plan = planner.solve(&state, &scenario.tube, Some(&previous)).expect("warm solve");
+            warm_ms.push(started.elapsed().as_secs_f64() * 1e3);
+            warm_iters.push(plan.info.iterations as f64);
+            peak = plan.peak_slip_deg;
+            previous = plan;
+        }
+    }
+    report("warm re-solve, 100 ms later", &mut warm_ms, &mut warm_iters, peak);
+
+    let variants = [
+        ("cold, four-wheel steering", PlannerOptions { four_wheel: true, ..options.clone() }),
+        ("cold, KS edges (rho 80)", PlannerOptions { edge_constraints: ConstraintForm::Ks { rho: SEED_RHO }, ..options.clone() }),
+        (
+            "cold, KS objective (rho 80), 3000 it",
+            PlannerOptions { objective: ObjectiveForm::Ks { rho: SEED_RHO }, max_iterations: 3000, ..options.clone() },
+        ),
+    ];
+    for (name, variant) in variants {
+        let mut planner = Planner::new(variant).expect("planner");
+        let started = Instant::now();
+        let result = planner.solve(&scenario.initial_state, &scenario.tube, None);
+        let ms = started.elapsed().as_secs_f64() * 1e3;
+        match result {
+            Ok(plan) => report(name, &mut [ms], &mut [plan.info.iterations as f64], plan.peak_slip_deg),
+            Err(PlanError::Infeasible { rejected, status, .. }) => println!(
+                "{name:<34} n=1   {ms:>8.1} ms  {} iterations, status {status}, NOT verified (peak {:.3} deg, {})",
+                rejected.info.iterations,
+                rejected.peak_slip_deg,
+                rejected.verdict.largest_violation().map(|v| v.to_string()).unwrap_or_default()
+            ),
+            Err(e) => println!("{name:<34} failed: {e}"),
+        }
+    }
+}
