@@ -25,7 +25,12 @@ enum CurveTurn {
 #[command(name = "perception-stub", version)]
 struct Args {
     /// Radius of the host lane's centre, m.
-    #[arg(long, value_name = "M", default_value_t = 500.0, conflicts_with = "straight")]
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 500.0,
+        conflicts_with = "straight"
+    )]
     radius: f64,
     /// A straight road instead of the curve.
     #[arg(long)]

@@ -6,7 +6,9 @@
 use std::time::Instant;
 
 use cis_core::road::{generate, RoadSpec};
-use cis_planner::{ConstraintForm, ObjectiveForm, Plan, PlanError, Planner, PlannerOptions, SEED_RHO};
+use cis_planner::{
+    ConstraintForm, ObjectiveForm, Plan, PlanError, Planner, PlannerOptions, SEED_RHO,
+};
 
 fn percentile(samples: &mut [f64], q: f64) -> f64 {
     samples.sort_by(f64::total_cmp);
@@ -23,7 +25,10 @@ fn report(name: &str, times_ms: &mut [f64], iterations: &mut [f64], peak: f64) {
 
 fn main() {
     // `cargo bench` passes --bench; a filter argument is ignored.
-    let samples: usize = std::env::var("CIS_BENCH_SAMPLES").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let samples: usize = std::env::var("CIS_BENCH_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
     let options = PlannerOptions::default();
     let scenario = generate(&RoadSpec::default(), &options.params).expect("seed scenario");
     let mut planner = Planner::new(options.clone()).expect("planner");
@@ -32,13 +37,20 @@ fn main() {
     let mut cold_plan: Option<Plan> = None;
     for _ in 0..samples {
         let started = Instant::now();
-        let plan = planner.solve(&scenario.initial_state, &scenario.tube, None).expect("cold solve");
+        let plan = planner
+            .solve(&scenario.initial_state, &scenario.tube, None)
+            .expect("cold solve");
         cold_ms.push(started.elapsed().as_secs_f64() * 1e3);
         cold_iters.push(plan.info.iterations as f64);
         cold_plan = Some(plan);
     }
     let cold_plan = cold_plan.expect("at least one sample");
-    report("cold, epigraph (default)", &mut cold_ms, &mut cold_iters, cold_plan.peak_slip_deg);
+    report(
+        "cold, epigraph (default)",
+        &mut cold_ms,
+        &mut cold_iters,
+        cold_plan.peak_slip_deg,
+    );
 
     // Warm: the state advanced 100 ms along the previous plan, the previous
     // plan shifted as the initial guess, repeated along the manoeuvre.
@@ -49,21 +61,44 @@ fn main() {
         for _ in 0..10 {
             let state = previous.states[10];
             let started = Instant::now();
-            let plan = planner.solve(&state, &scenario.tube, Some(&previous)).expect("warm solve");
+            let plan = planner
+                .solve(&state, &scenario.tube, Some(&previous))
+                .expect("warm solve");
             warm_ms.push(started.elapsed().as_secs_f64() * 1e3);
             warm_iters.push(plan.info.iterations as f64);
             peak = plan.peak_slip_deg;
             previous = plan;
         }
     }
-    report("warm re-solve, 100 ms later", &mut warm_ms, &mut warm_iters, peak);
+    report(
+        "warm re-solve, 100 ms later",
+        &mut warm_ms,
+        &mut warm_iters,
+        peak,
+    );
 
     let variants = [
-        ("cold, four-wheel steering", PlannerOptions { four_wheel: true, ..options.clone() }),
-        ("cold, KS edges (rho 80)", PlannerOptions { edge_constraints: ConstraintForm::Ks { rho: SEED_RHO }, ..options.clone() }),
+        (
+            "cold, four-wheel steering",
+            PlannerOptions {
+                four_wheel: true,
+                ..options.clone()
+            },
+        ),
+        (
+            "cold, KS edges (rho 80)",
+            PlannerOptions {
+                edge_constraints: ConstraintForm::Ks { rho: SEED_RHO },
+                ..options.clone()
+            },
+        ),
         (
             "cold, KS objective (rho 80), 3000 it",
-            PlannerOptions { objective: ObjectiveForm::Ks { rho: SEED_RHO }, max_iterations: 3000, ..options.clone() },
+            PlannerOptions {
+                objective: ObjectiveForm::Ks { rho: SEED_RHO },
+                max_iterations: 3000,
+                ..options.clone()
+            },
         ),
     ];
     for (name, variant) in variants {

@@ -3,19 +3,36 @@
 use std::process::Command;
 
 fn cis(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_cis")).args(args).output().expect("run cis")
+    Command::new(env!("CARGO_BIN_EXE_cis"))
+        .args(args)
+        .output()
+        .expect("run cis")
 }
 
 #[test]
 fn json_has_exactly_the_documented_fields() {
     let out = cis(&["plan", "--scenario", "seed", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
     keys.sort_unstable();
     let mut expected = vec![
-        "status", "feasible", "peak_slip_deg", "iterations", "solve_ms", "four_wheel", "dt_control_s", "initial_state",
-        "controls_front_rad_s", "controls_rear_rad_s", "trajectory", "tube",
+        "status",
+        "feasible",
+        "peak_slip_deg",
+        "iterations",
+        "solve_ms",
+        "four_wheel",
+        "dt_control_s",
+        "initial_state",
+        "controls_front_rad_s",
+        "controls_rear_rad_s",
+        "trajectory",
+        "tube",
     ];
     expected.sort_unstable();
     assert_eq!(keys, expected);
@@ -24,13 +41,20 @@ fn json_has_exactly_the_documented_fields() {
     assert_eq!(v["dt_control_s"], 0.1);
     assert_eq!(v["initial_state"].as_array().unwrap().len(), 8);
     assert_eq!(v["controls_front_rad_s"].as_array().unwrap().len(), 30);
-    assert!(v["controls_rear_rad_s"].as_array().unwrap().iter().all(|r| r == 0.0));
+    assert!(v["controls_rear_rad_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|r| r == 0.0));
     let trajectory = v["trajectory"].as_array().unwrap();
     assert_eq!(trajectory.len(), 301);
     assert_eq!(trajectory[0].as_array().unwrap().len(), 11);
     assert!((trajectory[300][0].as_f64().unwrap() - 3.0).abs() < 1e-9);
     // The reported peak is the max of the listed slips.
-    let peak = trajectory.iter().flat_map(|r| [r[9].as_f64().unwrap().abs(), r[10].as_f64().unwrap().abs()]).fold(0.0, f64::max);
+    let peak = trajectory
+        .iter()
+        .flat_map(|r| [r[9].as_f64().unwrap().abs(), r[10].as_f64().unwrap().abs()])
+        .fold(0.0, f64::max);
     assert!((peak - v["peak_slip_deg"].as_f64().unwrap()).abs() < 1e-9);
     assert!(v["tube"]["left"].as_array().unwrap().len() > 10);
 }
@@ -51,7 +75,16 @@ fn bad_flags_are_explained() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
     let help = cis(&["plan", "--help"]);
     let text = String::from_utf8_lossy(&help.stdout);
-    for flag in ["--four-wheel", "--side", "--radius", "--straight", "--obstacle", "--objective", "--json", "--plot"] {
+    for flag in [
+        "--four-wheel",
+        "--side",
+        "--radius",
+        "--straight",
+        "--obstacle",
+        "--objective",
+        "--json",
+        "--plot",
+    ] {
         assert!(text.contains(flag), "help lacks {flag}");
     }
 }
@@ -60,7 +93,11 @@ fn bad_flags_are_explained() {
 fn plot_is_written() {
     let path = std::env::temp_dir().join(format!("cis-cli-{}.svg", std::process::id()));
     let out = cis(&["plan", "--straight", "--plot", path.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let svg = std::fs::read_to_string(&path).unwrap();
     assert!(svg.starts_with("<svg") || svg.contains("<svg"));
     assert!(svg.contains("alpha_f"));
