@@ -10,20 +10,29 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "snake_case")]
 pub enum ObjectiveForm {
     /// Minimise `s` subject to `-s <= alpha_i <= s` at every point, front and
-    /// rear. The slip limit becomes the bound `s <= 8 deg`. Converges in tens
-    /// of iterations; the default.
+    /// rear (as `-1 <= alpha_i / s <= 1`). The slip limit becomes the bound
+    /// `s <= 8 deg`. Converges in tens of iterations; the default.
     Epigraph,
     /// The seed's KS smooth max of `+alpha` and `-alpha` in degrees (eq. 14),
     /// with aggregation parameter `rho`.
     Ks { rho: f64 },
 }
 
-/// Per-point constraints or one KS aggregate per family (eq. 8).
+/// Per-point constraints, one KS aggregate per family over the horizon
+/// (eq. 8), or one KS aggregate per 100 ms control interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConstraintForm {
     PerPoint,
-    Ks { rho: f64 },
+    Ks {
+        rho: f64,
+    },
+    /// KS over the 10 points of each interval (slips: front and rear, both
+    /// signs; edges: both sides). Conservative by at most `ln(40)/rho` deg and
+    /// `ln(20)/rho` m; 30 rows instead of 600.
+    KsPerInterval {
+        rho: f64,
+    },
 }
 
 /// The seed's aggregation parameter for every KS function.
@@ -39,7 +48,9 @@ pub struct PlannerOptions {
     pub objective: ObjectiveForm,
     /// Tube edges (6)-(7).
     pub edge_constraints: ConstraintForm,
-    /// Slip limits (13); only used with the KS objective (the epigraph bounds `s`).
+    /// Slip rows: with the epigraph, how `|alpha| <= s` is imposed (per point
+    /// or per-interval KS; the limit is the bound on `s`); with the KS
+    /// objective, the slip limits (13).
     pub slip_constraints: ConstraintForm,
     /// Bound on one solve's wall time; IPOPT stops at the first iteration past it.
     pub max_solve_time: Option<Duration>,
@@ -49,6 +60,10 @@ pub struct PlannerOptions {
     /// IPOPT's bound on the unscaled constraint violation (`constr_viol_tol`).
     pub constraint_tolerance: f64,
     pub verifier: VerifierTolerances,
+    /// IPOPT's `mu_init` for warm-started solves.
+    pub warm_start_mu_init: f64,
+    /// IPOPT's warm-start bound pushes and fractions.
+    pub warm_start_push: f64,
     /// IPOPT's print level (0 = silent).
     pub print_level: i32,
     /// Further IPOPT options, applied last (for experiments and tuning).
@@ -78,6 +93,8 @@ impl Default for PlannerOptions {
             tolerance: 1e-8,
             constraint_tolerance: 1e-7,
             verifier: VerifierTolerances::default(),
+            warm_start_mu_init: 1e-4,
+            warm_start_push: 1e-6,
             print_level: 0,
             ipopt_options: Vec::new(),
         }

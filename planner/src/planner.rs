@@ -13,7 +13,7 @@ use cis_core::DrivableTube;
 use crate::error::PlanError;
 use crate::ipopt::{IpoptSolver, Multipliers, OptionValue};
 use crate::ocp::eval::{ensure_values, ProblemData, Workspace};
-use crate::ocp::layout::Layout;
+use crate::ocp::layout::{EdgeRows, Layout, SlipRows};
 use crate::ocp::Ocp;
 use crate::options::{IpoptOption, PlannerOptions};
 use crate::plan::{Plan, SolveInfo, WarmStart};
@@ -24,50 +24,73 @@ pub struct Planner {
     options: PlannerOptions,
     layout: Layout,
     workspace: Workspace,
-    solver: IpoptSolver,
+    /// Separate applications for cold and warm solves: IPOPT reads most
+    /// options only when an application first optimises, so the warm-start
+    /// settings are fixed per application.
+    cold: IpoptSolver,
+    warm: IpoptSolver,
     start: Vec<f64>,
+}
+
+/// IPOPT settings, chosen by measurement (README, Performance).
+fn new_solver(options: &PlannerOptions, warm: bool) -> Result<IpoptSolver, PlanError> {
+    let mut settings = vec![
+        // Exact second derivatives through RK4 would cost more than they
+        // save here; the quasi-Newton update converges in about 30 iterations.
+        (
+            "hessian_approximation",
+            OptionValue::Str("limited-memory".into()),
+        ),
+        ("limited_memory_max_history", OptionValue::Int(6)),
+        // AMD ordering: 30% faster than MUMPS's automatic choice on this KKT
+        // (dense control prefixes per point).
+        ("mumps_pivot_order", OptionValue::Int(0)),
+        ("mu_strategy", OptionValue::Str("adaptive".into())),
+        ("tol", OptionValue::Num(options.tolerance)),
+        (
+            "constr_viol_tol",
+            OptionValue::Num(options.constraint_tolerance),
+        ),
+        ("max_iter", OptionValue::Int(options.max_iterations as i32)),
+        ("print_level", OptionValue::Int(options.print_level)),
+        ("sb", OptionValue::Str("yes".into())),
+    ];
+    if warm {
+        settings.push(("warm_start_init_point", OptionValue::Str("yes".into())));
+        for name in [
+            "warm_start_bound_push",
+            "warm_start_bound_frac",
+            "warm_start_slack_bound_push",
+            "warm_start_slack_bound_frac",
+            "warm_start_mult_bound_push",
+        ] {
+            settings.push((name, OptionValue::Num(options.warm_start_push)));
+        }
+        settings.push(("mu_init", OptionValue::Num(options.warm_start_mu_init)));
+    }
+    let mut solver = IpoptSolver::new(&settings)?;
+    for (name, value) in &options.ipopt_options {
+        let value = match value {
+            IpoptOption::Str(s) => OptionValue::Str(s.clone()),
+            IpoptOption::Num(v) => OptionValue::Num(*v),
+            IpoptOption::Int(v) => OptionValue::Int(*v),
+        };
+        solver.set_option(name, value)?;
+    }
+    Ok(solver)
 }
 
 impl Planner {
     pub fn new(options: PlannerOptions) -> Result<Self, PlanError> {
         let layout = Layout::new(&options);
         let workspace = Workspace::new(&layout);
-        let solver = IpoptSolver::new(&[
-            (
-                "hessian_approximation",
-                // Exact second derivatives through RK4 would cost more than
-                // they save here; IPOPT's quasi-Newton update converges in ~35 iterations.
-                OptionValue::Str("limited-memory".into()),
-            ),
-            ("limited_memory_max_history", OptionValue::Int(6)),
-            // AMD ordering: measured 30% faster than MUMPS's automatic choice
-            // on this KKT structure (dense control prefixes per point).
-            ("mumps_pivot_order", OptionValue::Int(0)),
-            ("mu_strategy", OptionValue::Str("adaptive".into())),
-            ("tol", OptionValue::Num(options.tolerance)),
-            (
-                "constr_viol_tol",
-                OptionValue::Num(options.constraint_tolerance),
-            ),
-            ("max_iter", OptionValue::Int(options.max_iterations as i32)),
-            ("print_level", OptionValue::Int(options.print_level)),
-            ("sb", OptionValue::Str("yes".into())),
-        ])?;
-        let mut solver = solver;
-        for (name, value) in &options.ipopt_options {
-            let value = match value {
-                IpoptOption::Str(s) => OptionValue::Str(s.clone()),
-                IpoptOption::Num(v) => OptionValue::Num(*v),
-                IpoptOption::Int(v) => OptionValue::Int(*v),
-            };
-            solver.set_option(name, value)?;
-        }
         let start = vec![0.0; layout.variables];
         Ok(Self {
+            cold: new_solver(&options, false)?,
+            warm: new_solver(&options, true)?,
             options,
             layout,
             workspace,
-            solver,
             start,
         })
     }
@@ -150,7 +173,6 @@ impl Planner {
             }
         }
         let warm = multipliers.is_some();
-        self.set_warm_options(warm)?;
         self.start.copy_from_slice(&x);
         let deadline = self.options.max_solve_time.map(|limit| started + limit);
         let mut ocp = Ocp {
@@ -161,7 +183,8 @@ impl Planner {
             start: &self.start,
             multipliers: multipliers.as_ref(),
         };
-        let solution = self.solver.solve(&mut ocp, deadline)?;
+        let solver = if warm { &mut self.warm } else { &mut self.cold };
+        let solution = solver.solve(&mut ocp, deadline)?;
 
         let controls: Vec<SteeringRates> = (0..self.layout.intervals)
             .map(|j| crate::ocp::eval::rates(&self.layout, &solution.x, j))
@@ -222,27 +245,6 @@ impl Planner {
             .fold(0.0, f64::max)
     }
 
-    fn set_warm_options(&mut self, warm: bool) -> Result<(), PlanError> {
-        let yes_no = if warm { "yes" } else { "no" };
-        self.solver
-            .set_option("warm_start_init_point", OptionValue::Str(yes_no.into()))?;
-        if warm {
-            for name in [
-                "warm_start_bound_push",
-                "warm_start_bound_frac",
-                "warm_start_slack_bound_push",
-                "warm_start_slack_bound_frac",
-                "warm_start_mult_bound_push",
-            ] {
-                self.solver.set_option(name, OptionValue::Num(1e-6))?;
-            }
-            self.solver.set_option("mu_init", OptionValue::Num(1e-4))?;
-        } else {
-            self.solver.set_option("mu_init", OptionValue::Num(0.1))?;
-        }
-        Ok(())
-    }
-
     /// The previous plan's point and multipliers shifted by one control
     /// interval (the last interval repeated).
     fn shifted(&self, previous: &Plan) -> Result<(Vec<f64>, Multipliers), PlanError> {
@@ -273,11 +275,18 @@ impl Planner {
                 per_point * layout.steps_per_interval,
             );
         }
-        if layout.edge_per_point {
-            shift_block(
+        match layout.edge_rows {
+            EdgeRows::PerPoint => shift_block(
                 &mut constraints[layout.edge_start..layout.angle_start],
                 2 * layout.steps_per_interval,
-            );
+            ),
+            EdgeRows::IntervalKs => {
+                shift_block(&mut constraints[layout.edge_start..layout.angle_start], 1)
+            }
+            EdgeRows::Ks => {}
+        }
+        if layout.slip_rows == SlipRows::IntervalKs {
+            shift_block(&mut constraints[layout.slip_start..layout.edge_start], 1);
         }
         for axis in 0..layout.axes {
             let start = layout.angle_start + axis * layout.intervals;

@@ -112,3 +112,19 @@ fn ks_objective_with_per_point_constraints_four_wheel() {
         ..PlannerOptions::default()
     });
 }
+
+#[test]
+fn epigraph_with_per_interval_ks_rows() {
+    check(PlannerOptions {
+        slip_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
+        edge_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
+        ..PlannerOptions::default()
+    });
+    check(PlannerOptions {
+        four_wheel: true,
+        objective: ObjectiveForm::Ks { rho: 80.0 },
+        slip_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
+        edge_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
+        ..PlannerOptions::default()
+    });
+}

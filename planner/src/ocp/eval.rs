@@ -13,7 +13,7 @@ use cis_core::tube::{EdgeDistances, Station};
 use cis_core::{DrivableTube, VehicleParams};
 
 use super::ks::KsAggregate;
-use super::layout::{Layout, SlipRows};
+use super::layout::{EdgeRows, Layout, SlipRows};
 use crate::options::{ConstraintForm, ObjectiveForm, PlannerOptions};
 
 /// The data of one OCP instance.
@@ -39,7 +39,7 @@ impl ProblemData {
         terminal: SteadyCornering,
     ) -> Self {
         let rho = |form: ConstraintForm| match form {
-            ConstraintForm::Ks { rho } => rho,
+            ConstraintForm::Ks { rho } | ConstraintForm::KsPerInterval { rho } => rho,
             ConstraintForm::PerPoint => f64::NAN,
         };
         Self {
@@ -80,6 +80,9 @@ pub struct Workspace {
     edges: Vec<EdgeDistances>,
     terminal: Option<TerminalResiduals>,
     aggregates: Option<Aggregates>,
+    /// Per-interval KS of the slips and of the edges.
+    interval_slip: Vec<KsAggregate>,
+    interval_edge: Vec<KsAggregate>,
     /// Sensitivity d state / d controls, row-major `NX x controls`, and its successor.
     sensitivity: Vec<f64>,
     sensitivity_next: Vec<f64>,
@@ -115,6 +118,8 @@ impl Workspace {
             ],
             terminal: None,
             aggregates: None,
+            interval_slip: vec![KsAggregate::new(1.0); layout.intervals],
+            interval_edge: vec![KsAggregate::new(1.0); layout.intervals],
             sensitivity: vec![0.0; NX * n],
             sensitivity_next: vec![0.0; NX * n],
             row_gradient: vec![0.0; n],
@@ -188,8 +193,11 @@ pub fn ensure_values(layout: &Layout, data: &ProblemData, ws: &mut Workspace, x:
         slip: [KsAggregate::new(data.slip_rho); 2],
         edge: [KsAggregate::new(data.edge_rho); 2],
     };
+    ws.interval_slip.fill(KsAggregate::new(data.slip_rho));
+    ws.interval_edge.fill(KsAggregate::new(data.edge_rho));
     for pass in 0..2 {
         for i in 1..=layout.points {
+            let interval = (i - 1) / layout.steps_per_interval;
             let slips = ws.slips_deg[i];
             let edges = [ws.edges[i].right_m, ws.edges[i].left_m];
             let feed = |ks: &mut KsAggregate, value: f64| {
@@ -203,8 +211,10 @@ pub fn ensure_values(layout: &Layout, data: &ProblemData, ws: &mut Workspace, x:
                 for sign in [1.0, -1.0] {
                     feed(&mut agg.objective, sign * slips[axle]);
                     feed(&mut agg.slip[axle], sign * slips[axle]);
+                    feed(&mut ws.interval_slip[interval], sign * slips[axle]);
                 }
                 feed(&mut agg.edge[axle], edges[axle]);
+                feed(&mut ws.interval_edge[interval], edges[axle]);
             }
         }
     }
@@ -248,8 +258,8 @@ pub fn constraints(
         SlipRows::Epigraph => {
             for p in 1..=layout.points {
                 let [front, rear] = ws.slips_deg[p];
-                let row = layout.slip_start + 4 * (p - 1);
-                g[row..row + 4].copy_from_slice(&[front - s, front + s, rear - s, rear + s]);
+                let row = layout.slip_start + 2 * (p - 1);
+                g[row..row + 2].copy_from_slice(&[front / s, rear / s]);
             }
         }
         SlipRows::PerPoint => {
@@ -260,15 +270,26 @@ pub fn constraints(
         }
         SlipRows::Ks => g[layout.slip_start..layout.slip_start + 2]
             .copy_from_slice(&[agg.slip[0].value(), agg.slip[1].value()]),
-    }
-    if layout.edge_per_point {
-        for p in 1..=layout.points {
-            let row = layout.edge_start + 2 * (p - 1);
-            g[row..row + 2].copy_from_slice(&[ws.edges[p].right_m, ws.edges[p].left_m]);
+        SlipRows::IntervalKs => {
+            for (j, ks) in ws.interval_slip.iter().enumerate() {
+                g[layout.slip_start + j] = ks.value() - s;
+            }
         }
-    } else {
-        g[layout.edge_start..layout.edge_start + 2]
-            .copy_from_slice(&[agg.edge[0].value(), agg.edge[1].value()]);
+    }
+    match layout.edge_rows {
+        EdgeRows::PerPoint => {
+            for p in 1..=layout.points {
+                let row = layout.edge_start + 2 * (p - 1);
+                g[row..row + 2].copy_from_slice(&[ws.edges[p].right_m, ws.edges[p].left_m]);
+            }
+        }
+        EdgeRows::Ks => g[layout.edge_start..layout.edge_start + 2]
+            .copy_from_slice(&[agg.edge[0].value(), agg.edge[1].value()]),
+        EdgeRows::IntervalKs => {
+            for (j, ks) in ws.interval_edge.iter().enumerate() {
+                g[layout.edge_start + j] = ks.value();
+            }
+        }
     }
     for axis in 0..layout.axes {
         let steer = if axis == 0 { DELTA_F } else { DELTA_R };
@@ -356,9 +377,11 @@ pub fn ensure_derivatives(
             let alpha = ws.slips_deg[p][axle];
             match layout.slip_rows {
                 SlipRows::Epigraph => {
-                    let row = layout.slip_start + 4 * (p - 1) + 2 * axle;
-                    layout.write_row(&mut ws.jacobian, row, &ws.row_gradient, -1.0);
-                    layout.write_row(&mut ws.jacobian, row + 1, &ws.row_gradient, 1.0);
+                    // d(alpha / s) = d(alpha) / s - alpha / s^2 ds
+                    let s = x[layout.epigraph_column()];
+                    ws.row_gradient.iter_mut().for_each(|g| *g /= s);
+                    let row = layout.slip_start + 2 * (p - 1) + axle;
+                    layout.write_row(&mut ws.jacobian, row, &ws.row_gradient, -alpha / (s * s));
                 }
                 SlipRows::PerPoint => layout.write_row(
                     &mut ws.jacobian,
@@ -366,6 +389,17 @@ pub fn ensure_derivatives(
                     &ws.row_gradient,
                     0.0,
                 ),
+                SlipRows::IntervalKs => {
+                    let ks = &ws.interval_slip[interval];
+                    let w = ks.weight(alpha) - ks.weight(-alpha);
+                    axpy_prefix(
+                        layout,
+                        w,
+                        &ws.row_gradient,
+                        active,
+                        &mut ws.slip_gradient[0],
+                    );
+                }
                 SlipRows::Ks => {
                     let w = agg.slip[axle].weight(alpha) - agg.slip[axle].weight(-alpha);
                     axpy_prefix(
@@ -405,15 +439,24 @@ pub fn ensure_derivatives(
                 1.0,
                 &mut ws.row_gradient,
             );
-            if layout.edge_per_point {
+            let value = if side == 0 { edge.right_m } else { edge.left_m };
+            if layout.edge_rows == EdgeRows::PerPoint {
                 layout.write_row(
                     &mut ws.jacobian,
                     layout.edge_start + 2 * (p - 1) + side,
                     &ws.row_gradient,
                     0.0,
                 );
+            } else if layout.edge_rows == EdgeRows::IntervalKs {
+                let w = ws.interval_edge[interval].weight(value);
+                axpy_prefix(
+                    layout,
+                    w,
+                    &ws.row_gradient,
+                    active,
+                    &mut ws.edge_gradient[0],
+                );
             } else {
-                let value = if side == 0 { edge.right_m } else { edge.left_m };
                 let w = agg.edge[side].weight(value);
                 axpy_prefix(
                     layout,
@@ -422,6 +465,28 @@ pub fn ensure_derivatives(
                     active,
                     &mut ws.edge_gradient[side],
                 );
+            }
+        }
+        // An interval's aggregated rows are complete at its last point.
+        if p % layout.steps_per_interval == 0 {
+            if layout.slip_rows == SlipRows::IntervalKs {
+                let s_coefficient = if layout.epigraph { -1.0 } else { 0.0 };
+                layout.write_row(
+                    &mut ws.jacobian,
+                    layout.slip_start + interval,
+                    &ws.slip_gradient[0],
+                    s_coefficient,
+                );
+                ws.slip_gradient[0].fill(0.0);
+            }
+            if layout.edge_rows == EdgeRows::IntervalKs {
+                layout.write_row(
+                    &mut ws.jacobian,
+                    layout.edge_start + interval,
+                    &ws.edge_gradient[0],
+                    0.0,
+                );
+                ws.edge_gradient[0].fill(0.0);
             }
         }
     }
@@ -435,7 +500,7 @@ pub fn ensure_derivatives(
             );
         }
     }
-    if !layout.edge_per_point {
+    if layout.edge_rows == EdgeRows::Ks {
         for side in 0..2 {
             layout.write_row(
                 &mut ws.jacobian,

@@ -24,12 +24,29 @@ pub enum RowPattern {
 /// How the slip enters the rows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SlipRows {
-    /// `alpha_f - s, alpha_f + s, alpha_r - s, alpha_r + s` at every point.
+    /// `alpha_f / s, alpha_r / s` in `[-1, 1]` at every point: `|alpha| <= s`
+    /// as one two-sided row per slip (s > 0 is a bound). Half the rows of the
+    /// split form `alpha - s <= 0 <= alpha + s`, which matters: IPOPT's time
+    /// goes into factorising these rows.
     Epigraph,
     /// `alpha_f, alpha_r` in `[-limit, limit]` at every point.
     PerPoint,
     /// `KS(+-alpha_f), KS(+-alpha_r) <= limit`.
     Ks,
+    /// One row per interval: `KS(+-alpha_f, +-alpha_r) - s <= 0` with the
+    /// epigraph, `<= limit` without.
+    IntervalKs,
+}
+
+/// How the tube edges enter the rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EdgeRows {
+    /// `d_right, d_left <= 0` at every point.
+    PerPoint,
+    /// `KS(d_right), KS(d_left) <= 0` over the horizon.
+    Ks,
+    /// One row per interval: `KS(d_right, d_left) <= 0`.
+    IntervalKs,
 }
 
 #[derive(Debug, Clone)]
@@ -44,7 +61,7 @@ pub struct Layout {
     pub epigraph: bool,
     pub variables: usize,
     pub slip_rows: SlipRows,
-    pub edge_per_point: bool,
+    pub edge_rows: EdgeRows,
     pub slip_start: usize,
     pub edge_start: usize,
     pub angle_start: usize,
@@ -65,11 +82,16 @@ impl Layout {
         let controls = intervals * axes;
         let epigraph = matches!(options.objective, ObjectiveForm::Epigraph);
         let slip_rows = match (options.objective, options.slip_constraints) {
+            (_, ConstraintForm::KsPerInterval { .. }) => SlipRows::IntervalKs,
             (ObjectiveForm::Epigraph, _) => SlipRows::Epigraph,
             (_, ConstraintForm::PerPoint) => SlipRows::PerPoint,
             (_, ConstraintForm::Ks { .. }) => SlipRows::Ks,
         };
-        let edge_per_point = matches!(options.edge_constraints, ConstraintForm::PerPoint);
+        let edge_rows = match options.edge_constraints {
+            ConstraintForm::PerPoint => EdgeRows::PerPoint,
+            ConstraintForm::Ks { .. } => EdgeRows::Ks,
+            ConstraintForm::KsPerInterval { .. } => EdgeRows::IntervalKs,
+        };
         let last_interval = |point: usize| (point - 1) / steps_per_interval;
 
         let mut patterns = Vec::new();
@@ -81,7 +103,7 @@ impl Layout {
                         last_interval: last_interval(p),
                         with_s: true,
                     };
-                    patterns.extend([row; 4]);
+                    patterns.extend([row; 2]);
                 }
             }
             SlipRows::PerPoint => {
@@ -94,18 +116,27 @@ impl Layout {
                 }
             }
             SlipRows::Ks => patterns.extend([RowPattern::Dense; 2]),
+            SlipRows::IntervalKs => patterns.extend((0..intervals).map(|j| RowPattern::Prefix {
+                last_interval: j,
+                with_s: epigraph,
+            })),
         }
         let edge_start = patterns.len();
-        if edge_per_point {
-            for p in 1..=points {
-                let row = RowPattern::Prefix {
-                    last_interval: last_interval(p),
-                    with_s: false,
-                };
-                patterns.extend([row; 2]);
+        match edge_rows {
+            EdgeRows::PerPoint => {
+                for p in 1..=points {
+                    let row = RowPattern::Prefix {
+                        last_interval: last_interval(p),
+                        with_s: false,
+                    };
+                    patterns.extend([row; 2]);
+                }
             }
-        } else {
-            patterns.extend([RowPattern::Dense; 2]);
+            EdgeRows::Ks => patterns.extend([RowPattern::Dense; 2]),
+            EdgeRows::IntervalKs => patterns.extend((0..intervals).map(|j| RowPattern::Prefix {
+                last_interval: j,
+                with_s: false,
+            })),
         }
         let angle_start = patterns.len();
         for axis in 0..axes {
@@ -127,7 +158,7 @@ impl Layout {
             epigraph,
             variables: controls + usize::from(epigraph),
             slip_rows,
-            edge_per_point,
+            edge_rows,
             slip_start,
             edge_start,
             angle_start,
@@ -250,9 +281,8 @@ impl Layout {
     /// Rows per integration point in the slip block (0 when aggregated).
     pub fn slip_rows_per_point(&self) -> usize {
         match self.slip_rows {
-            SlipRows::Epigraph => 4,
-            SlipRows::PerPoint => 2,
-            SlipRows::Ks => 0,
+            SlipRows::Epigraph | SlipRows::PerPoint => 2,
+            SlipRows::Ks | SlipRows::IntervalKs => 0,
         }
     }
 }

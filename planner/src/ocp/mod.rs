@@ -13,6 +13,9 @@ use layout::{Layout, SlipRows};
 /// IPOPT's default "infinite" bound.
 const INF: f64 = 1e19;
 
+/// Lower bound of the epigraph variable `s`, degrees.
+pub const MIN_PEAK_DEG: f64 = 1e-3;
+
 /// One solve's view of the problem: layout, data, workspace, start point.
 pub struct Ocp<'a> {
     pub layout: &'a Layout,
@@ -53,18 +56,20 @@ impl Nlp for Ocp<'_> {
         }
         let slip_limit = self.data.slip_limit_deg;
         if layout.epigraph {
-            x_lower[layout.epigraph_column()] = 0.0;
+            // s > 0 keeps alpha / s defined; any manoeuvre slips more than this.
+            x_lower[layout.epigraph_column()] = MIN_PEAK_DEG;
             x_upper[layout.epigraph_column()] = slip_limit;
         }
         let slip_rows = layout.edge_start - layout.slip_start;
         for r in 0..slip_rows {
             let row = layout.slip_start + r;
             let (lo, hi) = match layout.slip_rows {
-                // alpha - s <= 0, alpha + s >= 0
-                SlipRows::Epigraph if r % 2 == 0 => (-INF, 0.0),
-                SlipRows::Epigraph => (0.0, INF),
+                // -1 <= alpha / s <= 1
+                SlipRows::Epigraph => (-1.0, 1.0),
                 SlipRows::PerPoint => (-slip_limit, slip_limit),
                 SlipRows::Ks => (-INF, slip_limit),
+                SlipRows::IntervalKs if layout.epigraph => (-INF, 0.0),
+                SlipRows::IntervalKs => (-INF, slip_limit),
             };
             g_lower[row] = lo;
             g_upper[row] = hi;
