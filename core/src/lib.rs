@@ -19,6 +19,7 @@ pub mod state;
 pub mod steady;
 pub mod tube;
 pub mod verify;
+pub mod wire;
 
 pub use horizon::Horizon;
 pub use lane::LaneCentre;

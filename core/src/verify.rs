@@ -180,7 +180,6 @@ pub fn verify(
         return Err(VerifyError::NotFinite { index });
     }
     let tol = setup.tolerances;
-    let limits = setup.limits;
     let mut trajectory = Vec::with_capacity(horizon.steps() + 1);
     trajectory.push(*initial_state);
     let mut state = *initial_state;
@@ -197,84 +196,7 @@ pub fn verify(
         trajectory.push(state);
     }
 
-    let mut margins = Vec::new();
-    let mut worst = |constraint, tolerance, values: &mut dyn Iterator<Item = f64>| {
-        let (at, excess) = values
-            .enumerate()
-            .fold((0, f64::NEG_INFINITY), |best, (i, x)| {
-                if x.is_nan() || x > best.1 {
-                    (i, x)
-                } else {
-                    best
-                }
-            });
-        margins.push(Violation {
-            constraint,
-            excess,
-            tolerance,
-            at,
-        });
-    };
-    let slips: Vec<[f64; 2]> = trajectory
-        .iter()
-        .map(|s| slip_angles_rad(setup.params, s).map(f64::to_degrees))
-        .collect();
-    let peak_front = slips.iter().map(|s| s[0].abs()).fold(0.0, f64::max);
-    let peak_rear = slips.iter().map(|s| s[1].abs()).fold(0.0, f64::max);
-    worst(
-        Constraint::Tube,
-        tol.tube_m,
-        &mut trajectory
-            .iter()
-            .map(|s| setup.tube.distance_outside([s[X], s[Y]])),
-    );
-    worst(
-        Constraint::FrontSlip,
-        tol.slip_deg,
-        &mut slips.iter().map(|s| s[0].abs() - tol.slip_limit_deg),
-    );
-    worst(
-        Constraint::RearSlip,
-        tol.slip_deg,
-        &mut slips.iter().map(|s| s[1].abs() - tol.slip_limit_deg),
-    );
-    worst(
-        Constraint::FrontSteeringAngle,
-        tol.steering_angle_rad,
-        &mut trajectory
-            .iter()
-            .map(|s| s[DELTA_F].abs() - limits.front_max_rad),
-    );
-    worst(
-        Constraint::FrontSteeringRate,
-        tol.steering_rate_rad_s,
-        &mut controls
-            .iter()
-            .map(|c| c[0].abs() - limits.front_rate_max_rad_s),
-    );
-    if setup.four_wheel {
-        worst(
-            Constraint::RearSteeringAngle,
-            tol.steering_angle_rad,
-            &mut trajectory
-                .iter()
-                .map(|s| s[DELTA_R].abs() - limits.rear_max_rad),
-        );
-        worst(
-            Constraint::RearSteeringRate,
-            tol.steering_rate_rad_s,
-            &mut controls
-                .iter()
-                .map(|c| c[1].abs() - limits.rear_rate_max_rad_s),
-        );
-    } else {
-        worst(
-            Constraint::RearSteeringLocked,
-            0.0,
-            &mut trajectory.iter().map(|s| s[DELTA_R].abs()),
-        );
-    }
-
+    let (mut margins, peaks) = path_margins(setup, &trajectory, Some(controls));
     let end = trajectory[horizon.steps()];
     let residuals = setup.tube.target_lane.terminal_residuals(&end);
     let last = horizon.steps();
@@ -326,13 +248,122 @@ pub fn verify(
             f64::INFINITY,
         ),
     }
-    let feasible = margins.iter().all(|m| !m.is_violated());
-    Ok(Verdict {
-        feasible,
+    Ok(verdict(margins, peaks, trajectory))
+}
+
+/// Checks a given trajectory (for example the plant's actual one, sampled
+/// every 10 ms) against the path constraints: tube, slips and steering
+/// angles, and the rates when the controls are given. Terminal conditions are
+/// not judged: a receding-horizon run has no fixed end.
+pub fn check_trajectory(setup: &VerifierSetup<'_>, trajectory: &[StateVector]) -> Verdict {
+    let (margins, peaks) = path_margins(setup, trajectory, None);
+    verdict(margins, peaks, trajectory.to_vec())
+}
+
+fn verdict(
+    margins: Vec<Violation>,
+    [peak_front, peak_rear]: [f64; 2],
+    trajectory: Vec<StateVector>,
+) -> Verdict {
+    Verdict {
+        feasible: margins.iter().all(|m| !m.is_violated()),
         peak_slip_deg: peak_front.max(peak_rear),
         peak_front_slip_deg: peak_front,
         peak_rear_slip_deg: peak_rear,
         margins,
         trajectory,
-    })
+    }
+}
+
+/// Worst margins of the path constraints, and the peak |slip| front and rear.
+fn path_margins(
+    setup: &VerifierSetup<'_>,
+    trajectory: &[StateVector],
+    controls: Option<&[SteeringRates]>,
+) -> (Vec<Violation>, [f64; 2]) {
+    let tol = setup.tolerances;
+    let limits = setup.limits;
+    let mut margins = Vec::new();
+    let mut worst = |constraint, tolerance, values: &mut dyn Iterator<Item = f64>| {
+        let (at, excess) = values
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |best, (i, x)| {
+                if x.is_nan() || x > best.1 {
+                    (i, x)
+                } else {
+                    best
+                }
+            });
+        margins.push(Violation {
+            constraint,
+            excess,
+            tolerance,
+            at,
+        });
+    };
+    let slips: Vec<[f64; 2]> = trajectory
+        .iter()
+        .map(|s| slip_angles_rad(setup.params, s).map(f64::to_degrees))
+        .collect();
+    let peak_front = slips.iter().map(|s| s[0].abs()).fold(0.0, f64::max);
+    let peak_rear = slips.iter().map(|s| s[1].abs()).fold(0.0, f64::max);
+    worst(
+        Constraint::Tube,
+        tol.tube_m,
+        &mut trajectory
+            .iter()
+            .map(|s| setup.tube.distance_outside([s[X], s[Y]])),
+    );
+    worst(
+        Constraint::FrontSlip,
+        tol.slip_deg,
+        &mut slips.iter().map(|s| s[0].abs() - tol.slip_limit_deg),
+    );
+    worst(
+        Constraint::RearSlip,
+        tol.slip_deg,
+        &mut slips.iter().map(|s| s[1].abs() - tol.slip_limit_deg),
+    );
+    worst(
+        Constraint::FrontSteeringAngle,
+        tol.steering_angle_rad,
+        &mut trajectory
+            .iter()
+            .map(|s| s[DELTA_F].abs() - limits.front_max_rad),
+    );
+    if let Some(controls) = controls {
+        worst(
+            Constraint::FrontSteeringRate,
+            tol.steering_rate_rad_s,
+            &mut controls
+                .iter()
+                .map(|c| c[0].abs() - limits.front_rate_max_rad_s),
+        );
+    }
+    if setup.four_wheel {
+        worst(
+            Constraint::RearSteeringAngle,
+            tol.steering_angle_rad,
+            &mut trajectory
+                .iter()
+                .map(|s| s[DELTA_R].abs() - limits.rear_max_rad),
+        );
+        if let Some(controls) = controls {
+            worst(
+                Constraint::RearSteeringRate,
+                tol.steering_rate_rad_s,
+                &mut controls
+                    .iter()
+                    .map(|c| c[1].abs() - limits.rear_rate_max_rad_s),
+            );
+        }
+    } else {
+        worst(
+            Constraint::RearSteeringLocked,
+            0.0,
+            &mut trajectory.iter().map(|s| s[DELTA_R].abs()),
+        );
+    }
+
+    (margins, [peak_front, peak_rear])
 }

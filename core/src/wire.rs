@@ -1,0 +1,381 @@
+//! Wire types of the CIS processes, shared by every publisher and
+//! subscriber. All topics travel as `postcard` bytes behind a versioned
+//! [`Header`]: one decoder validates every message that enters a process
+//! (version, finiteness, sizes), the variable-size tube and plan need bytes
+//! anyway, and a ~200-byte state encodes in well under a microsecond, so a
+//! separate zero-copy `#[repr(C)]` path for the fixed-size topics would buy
+//! nothing measurable and add a second, unvalidated decoding path.
+
+use serde::{Deserialize, Serialize};
+
+use crate::state::{StateVector, SteeringRates};
+use crate::tube::DrivableTube;
+
+/// Version of the wire format; bumped on every incompatible change.
+pub const WIRE_VERSION: u16 = 1;
+
+/// Largest encoded message accepted, bytes (a tube of the default maximum
+/// quadrangles is about 130 KiB).
+pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
+
+/// Carried by every message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    pub version: u16,
+    /// Per-publisher sequence number, starting at 0, +1 per message.
+    pub sequence: u64,
+    /// Identifies the publishing process instance.
+    pub publisher_id: u32,
+    /// `CLOCK_MONOTONIC` at publication, ns (shared by all processes on a host).
+    pub stamp_ns: u64,
+}
+
+/// The plant state, published by `vehicle-sim` at 100 Hz.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StateMsg {
+    pub header: Header,
+    /// Simulated time since the start, ns.
+    pub sim_time_ns: u64,
+    pub state: StateVector,
+    /// True on the first state of each 100 ms planning cycle.
+    pub cycle_start: bool,
+    /// Planning cycle index (sim time / 100 ms).
+    pub cycle: u64,
+    /// Sequence of the command being applied, if any.
+    pub applied_command: Option<u64>,
+    /// The last command is older than the staleness bound: the sim holds the steering.
+    pub command_stale: bool,
+    /// Steering-rate commands clamped to the limits so far.
+    pub clamped_commands: u64,
+}
+
+/// The drivable tube, published by `perception-stub` at 10 Hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TubeMsg {
+    pub header: Header,
+    pub tube: DrivableTube,
+    /// The obstacle is in this tube (before it appears the tube is the plain road).
+    pub obstacle_present: bool,
+}
+
+/// Where a command came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CommandKind {
+    /// The first interval of a plan verified this cycle.
+    Plan,
+    /// The previous verified plan shifted by one interval (solve failed or late).
+    Shifted,
+    /// No verified plan: hold the lane (zero steering rate) and brake.
+    Fallback,
+    /// No obstacle in the tube: keep cruising.
+    Cruise,
+}
+
+/// Steering command, published by `planner` once per 100 ms cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CommandMsg {
+    pub header: Header,
+    /// Sequence and stamp of the state the command was computed from.
+    pub source_state_sequence: u64,
+    pub source_state_stamp_ns: u64,
+    pub cycle: u64,
+    pub kind: CommandKind,
+    pub steering_rates_rad_s: SteeringRates,
+    pub brake_request: bool,
+}
+
+/// A verified plan, published by `planner` with each command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanMsg {
+    pub header: Header,
+    pub source_state_sequence: u64,
+    pub source_state_stamp_ns: u64,
+    pub cycle: u64,
+    pub kind: CommandKind,
+    pub controls_rad_s: Vec<SteeringRates>,
+    /// Predicted states every 10 ms (301).
+    pub states: Vec<StateVector>,
+    pub peak_slip_deg: f64,
+    pub solve_status: String,
+    pub iterations: u32,
+    pub solve_ns: u64,
+}
+
+/// One planning cycle's latency audit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AuditRecord {
+    pub header: Header,
+    pub cycle: u64,
+    pub state_sequence: u64,
+    pub kind: CommandKind,
+    pub solve_status: String,
+    pub iterations: u32,
+    /// Stage durations, ns.
+    pub take_ns: u64,
+    pub build_ns: u64,
+    pub solve_ns: u64,
+    pub verify_ns: u64,
+    pub publish_ns: u64,
+    pub cycle_ns: u64,
+    /// State stamped in the sim -> taken by the planner, ns.
+    pub state_to_take_ns: u64,
+    /// State stamped in the sim -> command published, ns.
+    pub state_to_command_ns: u64,
+    pub deadline_ns: u64,
+    pub deadline_met: bool,
+    /// Input messages dropped for going backwards or repeating, so far.
+    pub dropped_stale_sequences: u64,
+}
+
+/// Why bytes are not a valid message.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    #[error("message of {len} bytes exceeds the limit of {max}")]
+    TooLarge { len: usize, max: usize },
+    #[error("undecodable {topic} message: {reason}")]
+    Malformed { topic: &'static str, reason: String },
+    #[error("{topic} message has wire version {got}, this build speaks version {expected}")]
+    Version {
+        topic: &'static str,
+        got: u16,
+        expected: u16,
+    },
+    #[error("{topic} message carries a non-finite value in {field}")]
+    NotFinite {
+        topic: &'static str,
+        field: &'static str,
+    },
+}
+
+/// A message type with its topic name and content checks.
+pub trait WireMessage: Serialize + for<'de> Deserialize<'de> {
+    const TOPIC: &'static str;
+    fn header(&self) -> &Header;
+    /// Checks beyond the encoding: finiteness and the like.
+    fn check(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}
+
+fn finite<'a>(values: impl IntoIterator<Item = &'a f64>) -> bool {
+    values.into_iter().all(|v| v.is_finite())
+}
+
+impl WireMessage for StateMsg {
+    const TOPIC: &'static str = "state";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        if !finite(&self.state) {
+            return Err(DecodeError::NotFinite {
+                topic: Self::TOPIC,
+                field: "state",
+            });
+        }
+        Ok(())
+    }
+}
+
+impl WireMessage for TubeMsg {
+    const TOPIC: &'static str = "tube";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    // Tube geometry is validated by `DrivableTube::validate` where it is used.
+}
+
+impl WireMessage for CommandMsg {
+    const TOPIC: &'static str = "command";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        if !finite(&self.steering_rates_rad_s) {
+            return Err(DecodeError::NotFinite {
+                topic: Self::TOPIC,
+                field: "steering_rates_rad_s",
+            });
+        }
+        Ok(())
+    }
+}
+
+impl WireMessage for PlanMsg {
+    const TOPIC: &'static str = "plan";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        if !finite(self.controls_rad_s.iter().flatten()) || !finite(self.states.iter().flatten()) {
+            return Err(DecodeError::NotFinite {
+                topic: Self::TOPIC,
+                field: "controls or states",
+            });
+        }
+        Ok(())
+    }
+}
+
+impl WireMessage for AuditRecord {
+    const TOPIC: &'static str = "audit";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
+/// Encodes a message to postcard bytes.
+pub fn encode<M: WireMessage>(message: &M) -> Vec<u8> {
+    postcard::to_allocvec(message).expect("in-memory postcard encoding of plain data cannot fail")
+}
+
+/// Encodes into `buffer`, returning the used prefix (no allocation when it fits).
+pub fn encode_into<'b, M: WireMessage>(
+    message: &M,
+    buffer: &'b mut [u8],
+) -> Result<&'b mut [u8], DecodeError> {
+    postcard::to_slice(message, buffer).map_err(|e| DecodeError::Malformed {
+        topic: M::TOPIC,
+        reason: e.to_string(),
+    })
+}
+
+/// Decodes and checks a message: size, encoding, version, content.
+pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
+    if bytes.len() > MAX_MESSAGE_BYTES {
+        return Err(DecodeError::TooLarge {
+            len: bytes.len(),
+            max: MAX_MESSAGE_BYTES,
+        });
+    }
+    // The header comes first: check its version before trusting the rest.
+    let (header, _) =
+        postcard::take_from_bytes::<Header>(bytes).map_err(|e| DecodeError::Malformed {
+            topic: M::TOPIC,
+            reason: e.to_string(),
+        })?;
+    if header.version != WIRE_VERSION {
+        return Err(DecodeError::Version {
+            topic: M::TOPIC,
+            got: header.version,
+            expected: WIRE_VERSION,
+        });
+    }
+    let message: M = postcard::from_bytes(bytes).map_err(|e| DecodeError::Malformed {
+        topic: M::TOPIC,
+        reason: e.to_string(),
+    })?;
+    message.check()?;
+    Ok(message)
+}
+
+/// Tracks one publisher's sequence numbers: accepts only increasing ones
+/// and counts the rest.
+#[derive(Debug, Clone, Default)]
+pub struct SequenceGate {
+    last: Option<(u32, u64)>,
+    pub dropped: u64,
+    pub gaps: u64,
+}
+
+impl SequenceGate {
+    /// True if the message should be used. A new publisher id (a restarted
+    /// process) starts a new sequence.
+    pub fn accept(&mut self, header: &Header) -> bool {
+        match self.last {
+            Some((id, last)) if id == header.publisher_id && header.sequence <= last => {
+                self.dropped += 1;
+                false
+            }
+            Some((id, last)) if id == header.publisher_id => {
+                self.gaps += header.sequence - last - 1;
+                self.last = Some((id, header.sequence));
+                true
+            }
+            _ => {
+                self.last = Some((header.publisher_id, header.sequence));
+                true
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(sequence: u64) -> Header {
+        Header {
+            version: WIRE_VERSION,
+            sequence,
+            publisher_id: 7,
+            stamp_ns: 1,
+        }
+    }
+
+    fn state() -> StateMsg {
+        StateMsg {
+            header: header(3),
+            sim_time_ns: 0,
+            state: [0.0, 0.0, 0.0, 35.0, 0.5, -0.07, -0.006, 0.0],
+            cycle_start: true,
+            cycle: 0,
+            applied_command: None,
+            command_stale: false,
+            clamped_commands: 0,
+        }
+    }
+
+    #[test]
+    fn round_trip_and_checks() {
+        let bytes = encode(&state());
+        assert_eq!(decode::<StateMsg>(&bytes).unwrap(), state());
+        let mut bad = state();
+        bad.state[4] = f64::NAN;
+        assert!(matches!(
+            decode::<StateMsg>(&encode(&bad)),
+            Err(DecodeError::NotFinite { .. })
+        ));
+    }
+
+    #[test]
+    fn truncated_and_garbage_bytes_are_errors() {
+        let bytes = encode(&state());
+        for len in 0..bytes.len() {
+            assert!(
+                decode::<StateMsg>(&bytes[..len]).is_err(),
+                "prefix of {len} bytes decoded"
+            );
+        }
+        assert!(decode::<StateMsg>(&[0xff; 40]).is_err());
+    }
+
+    #[test]
+    fn version_mismatch_names_both_versions() {
+        let mut old = state();
+        old.header.version = WIRE_VERSION + 1;
+        let err = decode::<StateMsg>(&encode(&old)).unwrap_err();
+        let text = err.to_string();
+        assert!(
+            text.contains(&format!("version {}", WIRE_VERSION + 1))
+                && text.contains(&format!("version {WIRE_VERSION}")),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn sequence_gate_drops_repeats_and_reversals() {
+        let mut gate = SequenceGate::default();
+        assert!(gate.accept(&header(1)));
+        assert!(!gate.accept(&header(1)));
+        assert!(!gate.accept(&header(0)));
+        assert!(gate.accept(&header(4)));
+        assert_eq!((gate.dropped, gate.gaps), (2, 2));
+        let restarted = Header {
+            publisher_id: 8,
+            ..header(0)
+        };
+        assert!(gate.accept(&restarted));
+    }
+}
