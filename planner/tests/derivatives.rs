@@ -10,6 +10,11 @@ use cis_planner::ocp::layout::Layout;
 use cis_planner::{ConstraintForm, ObjectiveForm, PlannerOptions};
 
 fn check(options: PlannerOptions) {
+    check_layout(&options, Layout::new(&options));
+}
+
+fn check_layout(options: &PlannerOptions, layout: Layout) {
+    let options = options.clone();
     let scenario = generate(&RoadSpec::default(), &options.params).unwrap();
     let terminal = steady_cornering(
         &options.params,
@@ -17,7 +22,6 @@ fn check(options: PlannerOptions) {
         scenario.tube.target_lane.curvature_1_m(),
     )
     .unwrap();
-    let layout = Layout::new(&options);
     let data = ProblemData::new(
         &options,
         scenario.initial_state,
@@ -127,4 +131,16 @@ fn epigraph_with_per_interval_ks_rows() {
         edge_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
         ..PlannerOptions::default()
     });
+}
+
+#[test]
+fn a_working_set_of_points_keeps_the_derivatives_exact() {
+    let options = PlannerOptions::default();
+    let selected: Vec<bool> = (0..=300)
+        .map(|p| p % 3 == 0 || (100..140).contains(&p))
+        .collect();
+    let layout = Layout::with_points(&options, &selected);
+    assert!(!layout.has_all_points());
+    assert!(layout.constraints < Layout::new(&options).constraints);
+    check_layout(&options, layout);
 }

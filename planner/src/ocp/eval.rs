@@ -257,14 +257,20 @@ pub fn constraints(
     match layout.slip_rows {
         SlipRows::Epigraph => {
             for p in 1..=layout.points {
+                let Some(slot) = layout.point_slot(p) else {
+                    continue;
+                };
                 let [front, rear] = ws.slips_deg[p];
-                let row = layout.slip_start + 2 * (p - 1);
+                let row = layout.slip_start + 2 * slot;
                 g[row..row + 2].copy_from_slice(&[front / s, rear / s]);
             }
         }
         SlipRows::PerPoint => {
             for p in 1..=layout.points {
-                let row = layout.slip_start + 2 * (p - 1);
+                let Some(slot) = layout.point_slot(p) else {
+                    continue;
+                };
+                let row = layout.slip_start + 2 * slot;
                 g[row..row + 2].copy_from_slice(&ws.slips_deg[p]);
             }
         }
@@ -279,7 +285,10 @@ pub fn constraints(
     match layout.edge_rows {
         EdgeRows::PerPoint => {
             for p in 1..=layout.points {
-                let row = layout.edge_start + 2 * (p - 1);
+                let Some(slot) = layout.point_slot(p) else {
+                    continue;
+                };
+                let row = layout.edge_start + 2 * slot;
                 g[row..row + 2].copy_from_slice(&[ws.edges[p].right_m, ws.edges[p].left_m]);
             }
         }
@@ -380,15 +389,17 @@ pub fn ensure_derivatives(
                     // d(alpha / s) = d(alpha) / s - alpha / s^2 ds
                     let s = x[layout.epigraph_column()];
                     ws.row_gradient.iter_mut().for_each(|g| *g /= s);
-                    let row = layout.slip_start + 2 * (p - 1) + axle;
-                    layout.write_row(&mut ws.jacobian, row, &ws.row_gradient, -alpha / (s * s));
+                    if let Some(slot) = layout.point_slot(p) {
+                        let row = layout.slip_start + 2 * slot + axle;
+                        layout.write_row(&mut ws.jacobian, row, &ws.row_gradient, -alpha / (s * s));
+                    }
                 }
-                SlipRows::PerPoint => layout.write_row(
-                    &mut ws.jacobian,
-                    layout.slip_start + 2 * (p - 1) + axle,
-                    &ws.row_gradient,
-                    0.0,
-                ),
+                SlipRows::PerPoint => {
+                    if let Some(slot) = layout.point_slot(p) {
+                        let row = layout.slip_start + 2 * slot + axle;
+                        layout.write_row(&mut ws.jacobian, row, &ws.row_gradient, 0.0);
+                    }
+                }
                 SlipRows::IntervalKs => {
                     let ks = &ws.interval_slip[interval];
                     let w = ks.weight(alpha) - ks.weight(-alpha);
@@ -441,12 +452,10 @@ pub fn ensure_derivatives(
             );
             let value = if side == 0 { edge.right_m } else { edge.left_m };
             if layout.edge_rows == EdgeRows::PerPoint {
-                layout.write_row(
-                    &mut ws.jacobian,
-                    layout.edge_start + 2 * (p - 1) + side,
-                    &ws.row_gradient,
-                    0.0,
-                );
+                if let Some(slot) = layout.point_slot(p) {
+                    let row = layout.edge_start + 2 * slot + side;
+                    layout.write_row(&mut ws.jacobian, row, &ws.row_gradient, 0.0);
+                }
             } else if layout.edge_rows == EdgeRows::IntervalKs {
                 let w = ws.interval_edge[interval].weight(value);
                 axpy_prefix(

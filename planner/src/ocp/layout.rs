@@ -70,10 +70,20 @@ pub struct Layout {
     pub constraints: usize,
     patterns: Vec<RowPattern>,
     row_offsets: Vec<usize>,
+    /// Slot of integration point `p` among the points that have per-point
+    /// rows (`None`: the point is left out of the working set).
+    point_slots: Vec<Option<usize>>,
 }
 
 impl Layout {
     pub fn new(options: &PlannerOptions) -> Self {
+        let all = vec![true; options.horizon.steps() + 1];
+        Self::with_points(options, &all)
+    }
+
+    /// A layout whose per-point rows exist only at the points where
+    /// `selected[p]` is true (index 0, the fixed initial state, is ignored).
+    pub fn with_points(options: &PlannerOptions, selected: &[bool]) -> Self {
         let horizon = options.horizon;
         let intervals = horizon.intervals;
         let steps_per_interval = horizon.steps_per_interval;
@@ -93,12 +103,21 @@ impl Layout {
             ConstraintForm::KsPerInterval { .. } => EdgeRows::IntervalKs,
         };
         let last_interval = |point: usize| (point - 1) / steps_per_interval;
+        let mut point_slots = vec![None; points + 1];
+        let mut slot = 0;
+        for p in 1..=points {
+            if selected.get(p).copied().unwrap_or(true) {
+                point_slots[p] = Some(slot);
+                slot += 1;
+            }
+        }
+        let chosen: Vec<usize> = (1..=points).filter(|&p| point_slots[p].is_some()).collect();
 
         let mut patterns = Vec::new();
         let slip_start = 0;
         match slip_rows {
             SlipRows::Epigraph => {
-                for p in 1..=points {
+                for &p in &chosen {
                     let row = RowPattern::Prefix {
                         last_interval: last_interval(p),
                         with_s: true,
@@ -107,7 +126,7 @@ impl Layout {
                 }
             }
             SlipRows::PerPoint => {
-                for p in 1..=points {
+                for &p in &chosen {
                     let row = RowPattern::Prefix {
                         last_interval: last_interval(p),
                         with_s: false,
@@ -124,7 +143,7 @@ impl Layout {
         let edge_start = patterns.len();
         match edge_rows {
             EdgeRows::PerPoint => {
-                for p in 1..=points {
+                for &p in &chosen {
                     let row = RowPattern::Prefix {
                         last_interval: last_interval(p),
                         with_s: false,
@@ -167,6 +186,7 @@ impl Layout {
             constraints: patterns.len(),
             patterns,
             row_offsets: Vec::new(),
+            point_slots,
         };
         let mut offset = 0;
         layout.row_offsets = layout
@@ -181,6 +201,16 @@ impl Layout {
             .collect();
         *layout.row_offsets.last_mut().expect("one sentinel") = offset;
         layout
+    }
+
+    /// Slot of point `p` in the per-point blocks, if it has rows.
+    pub fn point_slot(&self, p: usize) -> Option<usize> {
+        self.point_slots[p]
+    }
+
+    /// Whether every point has its per-point rows.
+    pub fn has_all_points(&self) -> bool {
+        self.point_slots[1..].iter().all(Option::is_some)
     }
 
     pub fn jacobian_nonzeros(&self) -> usize {
