@@ -277,6 +277,30 @@ pub fn generate(spec: &RoadSpec, params: &VehicleParams) -> Result<Scenario, Roa
     })
 }
 
+/// The plain road before the obstacle is seen: both lanes along the whole
+/// length, ending in the host lane (what a CIS trigger watches).
+pub fn plain_road(spec: &RoadSpec) -> Result<DrivableTube, RoadError> {
+    spec.check()?;
+    let squeeze = VehicleParams::default().width_m / 2.0 + spec.margin_m;
+    let half = spec.lane_width_m / 2.0;
+    let target = spec.target_offset_m();
+    let (right_edge, left_edge) = (
+        target.min(0.0) - half + squeeze,
+        target.max(0.0) + half - squeeze,
+    );
+    let n = ((spec.end_m - spec.start_m) / spec.step_m).ceil() as usize;
+    let stations =
+        (0..=n).map(|i| spec.start_m + i as f64 * (spec.end_m - spec.start_m) / n as f64);
+    let (left, right) = stations
+        .map(|s| (spec.point(s, left_edge), spec.point(s, right_edge)))
+        .unzip();
+    Ok(DrivableTube {
+        left,
+        right,
+        target_lane: spec.lane_centre(0.0),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -322,6 +346,15 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn plain_road_is_valid_and_ends_in_the_host_lane() {
+        let tube = plain_road(&RoadSpec::default()).unwrap();
+        tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+        assert_eq!(tube.target_lane, RoadSpec::default().lane_centre(0.0));
+        let last = tube.right.len() - 1;
+        assert!((radius(tube.right[last]) - 499.60).abs() < 1e-9);
     }
 
     #[test]

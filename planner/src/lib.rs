@@ -13,6 +13,7 @@
 
 pub mod error;
 pub mod ipopt;
+pub mod mpc;
 pub mod ocp;
 pub mod options;
 pub mod plan;

@@ -33,6 +33,10 @@ pub struct SolveInfo {
     pub objective: f64,
     /// Whether this solve was warm-started.
     pub warm_started: bool,
+    /// Input validation and problem set-up before IPOPT, s.
+    pub build_s: f64,
+    /// The verifier's re-simulation and checks, s.
+    pub verify_s: f64,
 }
 
 /// The final point and multipliers, kept to warm-start the next solve.

@@ -99,6 +99,11 @@ impl Planner {
         &self.options
     }
 
+    /// Changes the bound on each solve's wall time.
+    pub fn set_max_solve_time(&mut self, limit: Option<std::time::Duration>) {
+        self.options.max_solve_time = limit;
+    }
+
     /// Plans from `initial_state` in `tube`. With `warm_start`, the previous
     /// plan shifted by one interval is the initial guess, with its multipliers.
     pub fn solve(
@@ -184,7 +189,9 @@ impl Planner {
             multipliers: multipliers.as_ref(),
         };
         let solver = if warm { &mut self.warm } else { &mut self.cold };
+        let build_s = started.elapsed().as_secs_f64();
         let solution = solver.solve(&mut ocp, deadline)?;
+        let verify_started = Instant::now();
 
         let controls: Vec<SteeringRates> = (0..self.layout.intervals)
             .map(|j| crate::ocp::eval::rates(&self.layout, &solution.x, j))
@@ -199,6 +206,7 @@ impl Planner {
             tolerances: &self.options.verifier,
         };
         let verdict = verify(&setup, initial_state, &controls)?;
+        let verify_s = verify_started.elapsed().as_secs_f64();
         let plan = Plan {
             initial_state: *initial_state,
             controls,
@@ -211,6 +219,8 @@ impl Planner {
                 solve_time_s: solution.solve_time_s,
                 objective: solution.objective,
                 warm_started: warm,
+                build_s,
+                verify_s,
             },
             verdict,
             warm: WarmStart {

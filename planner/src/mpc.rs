@@ -1,0 +1,141 @@
+//! The receding-horizon loop's decision logic, free of any transport: one
+//! call per 100 ms planning cycle turns the newest state and tube into a
+//! steering command. It never commands from a plan the verifier rejected:
+//! it uses this cycle's verified plan, else the previous verified plan
+//! shifted, else an explicit fallback (hold the lane, brake).
+
+use std::time::Duration;
+
+use cis_core::state::{StateVector, SteeringRates};
+use cis_core::wire::CommandKind;
+use cis_core::DrivableTube;
+
+use crate::error::PlanError;
+use crate::plan::Plan;
+use crate::planner::Planner;
+
+/// What one cycle decided.
+#[derive(Debug, Clone)]
+pub struct CycleDecision {
+    pub kind: CommandKind,
+    /// Steering rates for the next interval, rad/s.
+    pub rates: SteeringRates,
+    pub brake_request: bool,
+    /// This cycle's verified plan, if the solve produced one.
+    pub plan: Option<Plan>,
+    /// The plan the command comes from (this cycle's or the shifted one).
+    pub source_plan_cycle: Option<u64>,
+    /// IPOPT status or the reason no solve ran.
+    pub status: String,
+    pub iterations: usize,
+    pub build_s: f64,
+    pub solve_s: f64,
+    pub verify_s: f64,
+    /// Why this cycle did not produce a verified plan, for the log.
+    pub failure: Option<String>,
+}
+
+/// Cycle-to-cycle state of the controller.
+pub struct MpcController {
+    planner: Planner,
+    last_verified: Option<(Plan, u64)>,
+    triggered: bool,
+}
+
+impl MpcController {
+    pub fn new(planner: Planner) -> Self {
+        Self {
+            planner,
+            last_verified: None,
+            triggered: false,
+        }
+    }
+
+    /// Whether the manoeuvre has started (the first tube with the obstacle arrived).
+    pub fn triggered(&self) -> bool {
+        self.triggered
+    }
+
+    /// Bounds each solve's time (the cycle's deadline).
+    pub fn set_deadline(&mut self, deadline: Option<Duration>) {
+        self.planner.set_max_solve_time(deadline);
+    }
+
+    /// One planning cycle.
+    pub fn cycle(
+        &mut self,
+        cycle: u64,
+        state: &StateVector,
+        tube: &DrivableTube,
+        obstacle_present: bool,
+    ) -> CycleDecision {
+        let mut decision = CycleDecision {
+            kind: CommandKind::Cruise,
+            rates: [0.0, 0.0],
+            brake_request: false,
+            plan: None,
+            source_plan_cycle: None,
+            status: "not_started".into(),
+            iterations: 0,
+            build_s: 0.0,
+            solve_s: 0.0,
+            verify_s: 0.0,
+            failure: None,
+        };
+        if !self.triggered && !obstacle_present {
+            return decision;
+        }
+        self.triggered = true;
+        // Warm-start only from the previous cycle's plan: its shift matches.
+        let warm = self
+            .last_verified
+            .as_ref()
+            .filter(|(_, c)| c + 1 == cycle)
+            .map(|(p, _)| p);
+        match self.planner.solve(state, tube, warm) {
+            Ok(plan) => {
+                decision.kind = CommandKind::Plan;
+                decision.rates = plan.controls[0];
+                decision.status = plan.info.status.to_string();
+                decision.iterations = plan.info.iterations;
+                decision.build_s = plan.info.build_s;
+                decision.solve_s = plan.info.solve_time_s;
+                decision.verify_s = plan.info.verify_s;
+                decision.source_plan_cycle = Some(cycle);
+                self.last_verified = Some((plan.clone(), cycle));
+                decision.plan = Some(plan);
+            }
+            Err(error) => {
+                if let PlanError::Infeasible {
+                    status,
+                    iterations,
+                    rejected,
+                    ..
+                } = &error
+                {
+                    decision.status = status.to_string();
+                    decision.iterations = *iterations;
+                    decision.build_s = rejected.info.build_s;
+                    decision.solve_s = rejected.info.solve_time_s;
+                    decision.verify_s = rejected.info.verify_s;
+                } else {
+                    decision.status = "invalid_input".into();
+                }
+                decision.failure = Some(error.to_string());
+                match &self.last_verified {
+                    Some((plan, from)) if ((cycle - from) as usize) < plan.controls.len() => {
+                        decision.kind = CommandKind::Shifted;
+                        decision.rates = plan.controls[(cycle - from) as usize];
+                        decision.source_plan_cycle = Some(*from);
+                    }
+                    _ => {
+                        decision.kind = CommandKind::Fallback;
+                        decision.rates = [0.0, 0.0];
+                        decision.brake_request = true;
+                    }
+                }
+            }
+        }
+        decision
+    }
+}
