@@ -11,6 +11,7 @@
 // Index loops mirror the matrix notation of the numerics.
 #![allow(clippy::needless_range_loop)]
 
+pub mod audit;
 pub mod error;
 pub mod ipopt;
 pub mod mpc;

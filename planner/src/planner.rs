@@ -156,6 +156,7 @@ impl Planner {
         multipliers: Option<Multipliers>,
     ) -> Result<Plan, PlanError> {
         let started = Instant::now();
+        let build_span = tracing::info_span!("build").entered();
         check_state(initial_state)?;
         tube.validate(DEFAULT_MAX_QUADRANGLES)?;
         tube.check_start(
@@ -190,7 +191,19 @@ impl Planner {
         };
         let solver = if warm { &mut self.warm } else { &mut self.cold };
         let build_s = started.elapsed().as_secs_f64();
+        drop(build_span);
+        let solve_span = tracing::info_span!(
+            "solve",
+            iterations = tracing::field::Empty,
+            status = tracing::field::Empty,
+            warm_started = warm
+        )
+        .entered();
         let solution = solver.solve(&mut ocp, deadline)?;
+        solve_span.record("iterations", solution.iterations as u64);
+        solve_span.record("status", solution.status.to_string().as_str());
+        drop(solve_span);
+        let verify_span = tracing::info_span!("verify", feasible = tracing::field::Empty).entered();
         let verify_started = Instant::now();
 
         let controls: Vec<SteeringRates> = (0..self.layout.intervals)
@@ -207,6 +220,8 @@ impl Planner {
         };
         let verdict = verify(&setup, initial_state, &controls)?;
         let verify_s = verify_started.elapsed().as_secs_f64();
+        verify_span.record("feasible", verdict.feasible);
+        drop(verify_span);
         let plan = Plan {
             initial_state: *initial_state,
             controls,

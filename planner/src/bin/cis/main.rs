@@ -19,11 +19,46 @@ struct Cli {
 enum Command {
     /// Plan one 3-second lane change around the obstacle and verify it.
     Plan(plan_cmd::PlanArgs),
+    /// Summarise a planner audit file: p50/p90/p99/max per stage and per hop, deadline misses.
+    Audit(AuditArgs),
+}
+
+#[derive(clap::Args)]
+struct AuditArgs {
+    /// The audit file (one JSON object per planning cycle).
+    file: std::path::PathBuf,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn audit(args: &AuditArgs) -> ExitCode {
+    let text = match std::fs::read_to_string(&args.file) {
+        Ok(text) => text,
+        Err(e) => {
+            eprintln!("cis audit: cannot read {}: {e}", args.file.display());
+            return ExitCode::from(2);
+        }
+    };
+    let summary = cis_planner::audit::summarise(&text);
+    if args.json {
+        match serde_json::to_string(&summary) {
+            Ok(json) => println!("{json}"),
+            Err(e) => {
+                eprintln!("cis audit: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    } else {
+        print!("{summary}");
+    }
+    ExitCode::SUCCESS
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Plan(args) => plan_cmd::run(&args),
+        Command::Audit(args) => audit(&args),
     }
 }
