@@ -8,8 +8,10 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use crate::state::{StateVector, NX, PSI, U, V, X, Y};
 
 /// Centre line of a lane: a circular arc or a straight line.
+// Externally tagged (serde's default): postcard cannot decode internally
+// tagged enums.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(rename_all = "snake_case")]
 pub enum LaneCentre {
     /// Arc about `centre_m` with radius `radius_m`, driven clockwise (a right
     /// turn) or counter-clockwise.

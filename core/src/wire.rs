@@ -47,6 +47,8 @@ pub struct StateMsg {
     pub command_stale: bool,
     /// Steering-rate commands clamped to the limits so far.
     pub clamped_commands: u64,
+    /// Command published -> applied in the sim, for the last applied command, ns.
+    pub command_latency_ns: Option<u64>,
 }
 
 /// The drivable tube, published by `perception-stub` at 10 Hz.
@@ -56,6 +58,8 @@ pub struct TubeMsg {
     pub tube: DrivableTube,
     /// The obstacle is in this tube (before it appears the tube is the plain road).
     pub obstacle_present: bool,
+    /// The planning cycle of the state this tube was generated for.
+    pub cycle: u64,
 }
 
 /// Where a command came from.
@@ -126,6 +130,10 @@ pub struct AuditRecord {
     pub deadline_met: bool,
     /// Input messages dropped for going backwards or repeating, so far.
     pub dropped_stale_sequences: u64,
+    /// Input messages rejected as undecodable or invalid, so far.
+    pub rejected_messages: u64,
+    /// The previous command's publish -> apply latency reported by the sim, ns.
+    pub command_to_apply_ns: Option<u64>,
 }
 
 /// Why bytes are not a valid message.
@@ -324,6 +332,7 @@ mod tests {
             applied_command: None,
             command_stale: false,
             clamped_commands: 0,
+            command_latency_ns: None,
         }
     }
 
@@ -337,6 +346,68 @@ mod tests {
             decode::<StateMsg>(&encode(&bad)),
             Err(DecodeError::NotFinite { .. })
         ));
+    }
+
+    #[test]
+    fn every_topic_round_trips() {
+        let scenario = crate::road::generate(
+            &crate::road::RoadSpec::default(),
+            &crate::VehicleParams::default(),
+        )
+        .unwrap();
+        let tube = TubeMsg {
+            header: header(1),
+            tube: scenario.tube,
+            obstacle_present: true,
+            cycle: 4,
+        };
+        assert_eq!(decode::<TubeMsg>(&encode(&tube)).unwrap(), tube);
+        let command = CommandMsg {
+            header: header(2),
+            source_state_sequence: 9,
+            source_state_stamp_ns: 10,
+            cycle: 3,
+            kind: CommandKind::Shifted,
+            steering_rates_rad_s: [0.1, 0.0],
+            brake_request: false,
+        };
+        assert_eq!(decode::<CommandMsg>(&encode(&command)).unwrap(), command);
+        let plan = PlanMsg {
+            header: header(3),
+            source_state_sequence: 9,
+            source_state_stamp_ns: 10,
+            cycle: 3,
+            kind: CommandKind::Plan,
+            controls_rad_s: vec![[0.1, 0.0]; 30],
+            states: vec![state().state; 301],
+            peak_slip_deg: 2.5,
+            solve_status: "succeeded".into(),
+            iterations: 30,
+            solve_ns: 1,
+        };
+        assert_eq!(decode::<PlanMsg>(&encode(&plan)).unwrap(), plan);
+        let audit = AuditRecord {
+            header: header(4),
+            cycle: 1,
+            state_sequence: 2,
+            kind: CommandKind::Fallback,
+            solve_status: "x".into(),
+            iterations: 0,
+            take_ns: 1,
+            build_ns: 2,
+            solve_ns: 3,
+            verify_ns: 4,
+            publish_ns: 5,
+            cycle_ns: 6,
+            state_to_take_ns: 7,
+            state_to_command_ns: 8,
+            deadline_ns: 9,
+            deadline_met: true,
+            dropped_stale_sequences: 0,
+            rejected_messages: 0,
+            command_to_apply_ns: Some(3),
+        };
+        assert_eq!(decode::<AuditRecord>(&encode(&audit)).unwrap(), audit);
     }
 
     #[test]

@@ -1,12 +1,17 @@
-//! `perception-stub`: generates the seed road's drivable tube. For now it
-//! prints the tube (with the initial state and the target lane) as one JSON
-//! object; publishing it over iceoryx2 at 10 Hz is the next milestone.
+//! `perception-stub`: publishes the drivable tube on `cis/tube`, one per
+//! 100 ms planning cycle of the simulated clock (woken by the sim's
+//! cycle-start states, so it is 10 Hz in real time and deterministic in
+//! lockstep). Before the obstacle appears the tube is the plain road.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use cis_core::road::{generate, LaneChangeSide, RoadSpec, Turn};
-use cis_core::VehicleParams;
+use cis_core::road::{LaneChangeSide, RoadSpec, Turn};
+use cis_core::wire::{StateMsg, TubeMsg};
+use cis_transport::{services, Receiver, Sender};
 use clap::{Parser, ValueEnum};
+use iceoryx2::prelude::*;
+use perception_stub::{read_scenario, TubeSchedule};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Side {
@@ -20,7 +25,7 @@ enum CurveTurn {
     Left,
 }
 
-/// Print the drivable tube of the seed road (or a variant) as JSON.
+/// Publish the drivable tube of the seed road (or a variant) over iceoryx2.
 #[derive(Parser)]
 #[command(name = "perception-stub", version)]
 struct Args {
@@ -44,14 +49,47 @@ struct Args {
     /// Lane width, m.
     #[arg(long, value_name = "M", default_value_t = 3.7)]
     lane_width: f64,
-    /// Distance to the obstacle along the host lane's centre, m.
+    /// Distance to the obstacle, along the host lane, when it appears, m.
     #[arg(long, value_name = "M", default_value_t = 55.0)]
     obstacle: f64,
+    /// Simulated time at which the obstacle appears, s (before: the plain road).
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    obstacle_appears: f64,
+    /// A TOML scenario file (`obstacle_appears_s`, `[road]` radius_m, straight,
+    /// turn, side, lane_width_m, obstacle_m); it overrides the flags.
+    #[arg(long, value_name = "FILE")]
+    scenario_file: Option<PathBuf>,
+    /// Print the tube with the obstacle as JSON and exit (no iceoryx2).
+    #[arg(long)]
+    print_json: bool,
+    /// Publisher id in the message headers.
+    #[arg(long, default_value_t = 1)]
+    publisher_id: u32,
 }
 
 fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(env_filter())
+        .with_writer(std::io::stderr)
+        .init();
     let args = Args::parse();
-    let spec = RoadSpec {
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            tracing::error!("{message}");
+            eprintln!("perception-stub: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn env_filter() -> tracing_subscriber::EnvFilter {
+    tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"))
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    let mut spec = RoadSpec {
         radius_m: (!args.straight).then_some(args.radius),
         turn: match args.turn {
             CurveTurn::Right => Turn::Right,
@@ -65,19 +103,72 @@ fn main() -> ExitCode {
         obstacle_m: args.obstacle,
         ..RoadSpec::default()
     };
-    match generate(&spec, &VehicleParams::default()) {
-        Ok(scenario) => {
-            let out = serde_json::json!({
-                "tube": scenario.tube,
-                "initial_state": scenario.initial_state,
-                "obstacle": scenario.obstacle,
-            });
-            println!("{out}");
-            ExitCode::SUCCESS
+    let mut appears_s = args.obstacle_appears;
+    if let Some(path) = &args.scenario_file {
+        let scenario = read_scenario(path).map_err(|e| e.to_string())?;
+        scenario.road.apply(&mut spec);
+        appears_s = scenario.obstacle_appears_s;
+    }
+    let schedule = TubeSchedule::new(&spec, appears_s).map_err(|e| e.to_string())?;
+    if args.print_json {
+        let json = serde_json::to_string(schedule.with_obstacle()).map_err(|e| e.to_string())?;
+        println!("{json}");
+        return Ok(());
+    }
+
+    let node = cis_transport::create_node("perception-stub").map_err(|e| e.to_string())?;
+    let states: Receiver<StateMsg> =
+        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
+    let mut tubes: Sender<TubeMsg> =
+        Sender::new(&node, services::TUBE, args.publisher_id).map_err(|e| e.to_string())?;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("waitset: {e:?}"))?;
+    let _guard = waitset
+        .attach_notification(states.listener())
+        .map_err(|e| format!("waitset attach: {e:?}"))?;
+    tracing::info!(
+        appears_s,
+        "publishing tubes on {} for each planning cycle",
+        services::TUBE
+    );
+
+    let mut failure = None;
+    let result = waitset.wait_and_process(|_| {
+        let mut cycle_states = Vec::new();
+        if let Err(e) = states.drain(|s| {
+            if s.cycle_start {
+                cycle_states.push(s);
+            }
+        }) {
+            failure = Some(e.to_string());
+            return CallbackProgression::Stop;
         }
-        Err(e) => {
-            eprintln!("perception-stub: {e}");
-            ExitCode::from(2)
+        for state in cycle_states {
+            let t_s = state.sim_time_ns as f64 * 1e-9;
+            let (tube, obstacle_present) = schedule.at(t_s);
+            let message = TubeMsg {
+                header: tubes.next_header(),
+                tube: tube.clone(),
+                obstacle_present,
+                cycle: state.cycle,
+            };
+            if let Err(e) = tubes.send(&message) {
+                failure = Some(e.to_string());
+                return CallbackProgression::Stop;
+            }
+            tracing::debug!(cycle = state.cycle, obstacle_present, "tube published");
         }
+        CallbackProgression::Continue
+    });
+    if let Some(message) = failure {
+        return Err(message);
+    }
+    match result {
+        Ok(outcome) => {
+            tracing::info!(?outcome, "perception-stub stops");
+            Ok(())
+        }
+        Err(e) => Err(format!("waitset: {e:?}")),
     }
 }

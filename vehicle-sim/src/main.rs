@@ -1,8 +1,320 @@
-//! `vehicle-sim`: the plant simulator process. Not built yet: the closed loop
-//! over iceoryx2 is the next issue. It exits with an error rather than
-//! pretending to run.
+//! `vehicle-sim`: simulates the car with the shared model and publishes its
+//! state on `cis/state` at 100 Hz; applies the planner's commands from
+//! `cis/command`. Real-time pacing by default; `--lockstep` waits for each
+//! 100 ms cycle's command, so runs are deterministic whatever the load.
 
-fn main() -> std::process::ExitCode {
-    eprintln!("vehicle-sim: not implemented yet; the iceoryx2 closed loop is a later milestone");
-    std::process::ExitCode::from(2)
+mod report;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use cis_core::steady::steady_cornering;
+use cis_core::wire::{CommandKind, CommandMsg, StateMsg, TubeMsg};
+use cis_core::{DrivableTube, VehicleParams};
+use cis_transport::{monotonic_ns, services, Receiver, Sender};
+use clap::{Parser, ValueEnum};
+use iceoryx2::prelude::*;
+use vehicle_sim::plant::{Plant, PlantSettings};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum CurveTurn {
+    Right,
+    Left,
+}
+
+/// Simulate the car and close the loop with the planner over iceoryx2.
+#[derive(Parser)]
+#[command(name = "vehicle-sim", version)]
+struct Args {
+    /// Wait for the planner's command at every 100 ms cycle (deterministic).
+    #[arg(long)]
+    lockstep: bool,
+    /// Simulated time to run, s.
+    #[arg(long, value_name = "S", default_value_t = 3.0)]
+    run: f64,
+    /// Radius of the host lane's centre, m (for the initial steady cornering).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 500.0,
+        conflicts_with = "straight"
+    )]
+    radius: f64,
+    /// A straight road.
+    #[arg(long)]
+    straight: bool,
+    /// Direction of the curve.
+    #[arg(long, value_enum, default_value = "right")]
+    turn: CurveTurn,
+    /// Speed, m/s.
+    #[arg(long, value_name = "M_S", default_value_t = 35.0)]
+    speed: f64,
+    /// Steer the rear axle too.
+    #[arg(long)]
+    four_wheel: bool,
+    /// Plant friction coefficient (the planner assumes 0.8).
+    #[arg(long, default_value_t = 0.8)]
+    mu: f64,
+    /// Plant mass, kg (the planner assumes 1982).
+    #[arg(long, value_name = "KG", default_value_t = 1982.0)]
+    mass: f64,
+    /// Steering-actuator lag (first-order time constant), ms; 0 = ideal.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    actuator_lag: f64,
+    /// Commands older than this are stale: hold the steering angle, ms.
+    #[arg(long, value_name = "MS", default_value_t = 200.0)]
+    command_timeout: f64,
+    /// In lockstep, re-send the cycle's state if no command came within this, ms.
+    #[arg(long, value_name = "MS", default_value_t = 50.0)]
+    retransmit: f64,
+    /// Where to write the actual trajectory (JSON; a .csv beside it).
+    #[arg(long, value_name = "FILE", default_value = "out/trajectory.json")]
+    out: PathBuf,
+    /// Publisher id in the message headers.
+    #[arg(long, default_value_t = 2)]
+    publisher_id: u32,
+}
+
+/// One recorded sample: time and state, every 10 ms.
+pub struct Sample {
+    pub t_s: f64,
+    pub state: cis_core::StateVector,
+    pub command: Option<CommandKind>,
+}
+
+fn main() -> ExitCode {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    match run(&args) {
+        Ok(code) => code,
+        Err(message) => {
+            eprintln!("vehicle-sim: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+const STATE_PERIOD_S: f64 = 0.01;
+const STATES_PER_CYCLE: u64 = 10;
+
+struct Sim {
+    plant: Plant,
+    sender: Sender<StateMsg>,
+    step: u64,
+    last_command: Option<CommandMsg>,
+    command_latency_ns: Option<u64>,
+    samples: Vec<Sample>,
+    kinds: std::collections::BTreeMap<&'static str, u64>,
+    brake_requests: u64,
+}
+
+impl Sim {
+    fn cycle(&self) -> u64 {
+        self.step / STATES_PER_CYCLE
+    }
+
+    fn publish(&mut self, record: bool) -> Result<(), String> {
+        let message = StateMsg {
+            header: self.sender.next_header(),
+            sim_time_ns: self.step * 10_000_000,
+            state: *self.plant.state(),
+            cycle_start: self.step % STATES_PER_CYCLE == 0,
+            cycle: self.cycle(),
+            applied_command: self.last_command.map(|c| c.header.sequence),
+            command_stale: self.plant.command_stale(),
+            clamped_commands: self.plant.counters.clamped_rates,
+            command_latency_ns: self.command_latency_ns,
+        };
+        self.sender.send(&message).map_err(|e| e.to_string())?;
+        if record {
+            self.samples.push(Sample {
+                t_s: self.step as f64 * STATE_PERIOD_S,
+                state: *self.plant.state(),
+                command: self.last_command.map(|c| c.kind),
+            });
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, command: CommandMsg) {
+        self.command_latency_ns = Some(monotonic_ns().saturating_sub(command.header.stamp_ns));
+        self.plant.command(command.steering_rates_rad_s);
+        let kind = match command.kind {
+            CommandKind::Plan => "plan",
+            CommandKind::Shifted => "shifted",
+            CommandKind::Fallback => "fallback",
+            CommandKind::Cruise => "cruise",
+        };
+        *self.kinds.entry(kind).or_default() += 1;
+        if command.brake_request {
+            self.brake_requests += 1;
+            tracing::warn!(
+                cycle = command.cycle,
+                "fallback command: hold the lane and brake (braking is not modelled)"
+            );
+        }
+        self.last_command = Some(command);
+    }
+
+    /// Integrates 10 ms and publishes the new state.
+    fn advance(&mut self) -> Result<(), String> {
+        self.plant.advance(STATE_PERIOD_S);
+        self.step += 1;
+        self.publish(true)
+    }
+}
+
+fn run(args: &Args) -> Result<ExitCode, String> {
+    let curvature = match (args.straight, args.turn) {
+        (true, _) => 0.0,
+        (false, CurveTurn::Right) => -1.0 / args.radius,
+        (false, CurveTurn::Left) => 1.0 / args.radius,
+    };
+    let model = VehicleParams::default();
+    let initial = steady_cornering(&model, args.speed, curvature)
+        .map_err(|e| e.to_string())?
+        .state_at_origin(args.speed);
+    let mut params = model;
+    params.tire.friction_mu = args.mu;
+    params.mass_kg = args.mass;
+    let settings = PlantSettings {
+        params,
+        actuator_lag_s: args.actuator_lag * 1e-3,
+        command_timeout_s: args.command_timeout * 1e-3,
+        four_wheel: args.four_wheel,
+        ..PlantSettings::default()
+    };
+    let run_steps = (args.run / STATE_PERIOD_S).round() as u64;
+
+    let node = cis_transport::create_node("vehicle-sim").map_err(|e| e.to_string())?;
+    let commands: Receiver<CommandMsg> =
+        Receiver::new(&node, services::COMMAND).map_err(|e| e.to_string())?;
+    let tubes: Receiver<TubeMsg> =
+        Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
+    let sender: Sender<StateMsg> =
+        Sender::new(&node, services::STATE, args.publisher_id).map_err(|e| e.to_string())?;
+    let mut sim = Sim {
+        plant: Plant::new(settings.clone(), initial),
+        sender,
+        step: 0,
+        last_command: None,
+        command_latency_ns: None,
+        samples: Vec::new(),
+        kinds: Default::default(),
+        brake_requests: 0,
+    };
+    let mut judged_tube: Option<DrivableTube> = None;
+
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("waitset: {e:?}"))?;
+    let command_guard = waitset
+        .attach_notification(commands.listener())
+        .map_err(|e| format!("{e:?}"))?;
+    let tube_guard = waitset
+        .attach_notification(tubes.listener())
+        .map_err(|e| format!("{e:?}"))?;
+    let tick = if args.lockstep {
+        Duration::from_secs_f64(args.retransmit * 1e-3)
+    } else {
+        Duration::from_millis(10)
+    };
+    let tick_guard = waitset
+        .attach_interval(tick)
+        .map_err(|e| format!("{e:?}"))?;
+    tracing::info!(
+        lockstep = args.lockstep,
+        run_s = args.run,
+        mu = args.mu,
+        "vehicle-sim starts"
+    );
+    sim.publish(true)?;
+
+    let mut failure: Option<String> = None;
+    let mut waiting_since_step = Some(0u64); // lockstep: waiting for this cycle's command
+    let result = waitset.wait_and_process(|id| {
+        let mut step_result = || -> Result<bool, String> {
+            if id.has_event_from(&tube_guard) {
+                tubes
+                    .drain(|t| {
+                        if t.obstacle_present || judged_tube.is_none() {
+                            judged_tube = Some(t.tube);
+                        }
+                    })
+                    .map_err(|e| e.to_string())?;
+            }
+            if id.has_event_from(&command_guard) {
+                let mut received = Vec::new();
+                commands
+                    .drain(|c| received.push(c))
+                    .map_err(|e| e.to_string())?;
+                for command in received {
+                    if args.lockstep {
+                        if waiting_since_step.is_some() && command.cycle == sim.cycle() {
+                            sim.apply(command);
+                            waiting_since_step = None;
+                            for _ in 0..STATES_PER_CYCLE {
+                                sim.advance()?;
+                                if sim.step >= run_steps {
+                                    return Ok(true);
+                                }
+                            }
+                            waiting_since_step = Some(sim.step);
+                        }
+                    } else {
+                        sim.apply(command);
+                    }
+                }
+            }
+            if id.has_event_from(&tick_guard) {
+                if args.lockstep {
+                    if waiting_since_step.is_some() {
+                        // No command yet (a planner still starting, or busy): say it again.
+                        sim.publish(false)?;
+                    }
+                } else {
+                    sim.advance()?;
+                    if sim.step >= run_steps {
+                        return Ok(true);
+                    }
+                }
+            }
+            Ok(false)
+        };
+        match step_result() {
+            Ok(false) => CallbackProgression::Continue,
+            Ok(true) => CallbackProgression::Stop,
+            Err(message) => {
+                failure = Some(message);
+                CallbackProgression::Stop
+            }
+        }
+    });
+    if let Some(message) = failure {
+        return Err(message);
+    }
+    let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
+    if sim.step < run_steps {
+        tracing::warn!(?outcome, "stopped before the end of the run");
+    }
+    let verdict = report::finish(
+        &args.out,
+        &sim.samples,
+        judged_tube.as_ref(),
+        &settings,
+        &sim.kinds,
+        sim.brake_requests,
+        sim.plant.counters,
+    )?;
+    Ok(if verdict {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

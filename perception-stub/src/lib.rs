@@ -1,0 +1,179 @@
+//! The tube generator's library: which tube to publish at a given time,
+//! from the road options or a scenario file. No transport here.
+
+use std::path::Path;
+
+use cis_core::road::{generate, plain_road, RoadError, RoadSpec};
+use cis_core::{DrivableTube, VehicleParams};
+use serde::Deserialize;
+
+/// A scenario: the road and when the obstacle appears.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    #[serde(default)]
+    pub road: RoadOverrides,
+    /// Simulated time at which the obstacle appears, s.
+    #[serde(default)]
+    pub obstacle_appears_s: f64,
+}
+
+/// The road options a scenario file may set; the rest keep the seed's values.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoadOverrides {
+    pub radius_m: Option<f64>,
+    pub straight: Option<bool>,
+    pub turn: Option<cis_core::road::Turn>,
+    pub side: Option<cis_core::road::LaneChangeSide>,
+    pub lane_width_m: Option<f64>,
+    pub obstacle_m: Option<f64>,
+}
+
+impl RoadOverrides {
+    pub fn apply(&self, spec: &mut RoadSpec) {
+        if let Some(r) = self.radius_m {
+            spec.radius_m = Some(r);
+        }
+        if self.straight == Some(true) {
+            spec.radius_m = None;
+        }
+        if let Some(t) = self.turn {
+            spec.turn = t;
+        }
+        if let Some(s) = self.side {
+            spec.side = s;
+        }
+        if let Some(w) = self.lane_width_m {
+            spec.lane_width_m = w;
+        }
+        if let Some(d) = self.obstacle_m {
+            spec.obstacle_m = d;
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario file {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("scenario file {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("scenario: {0}")]
+    Road(#[from] RoadError),
+    #[error("scenario: obstacle_appears_s must be finite and >= 0, got {0}")]
+    AppearTime(f64),
+}
+
+/// Reads a TOML scenario file; errors name the file, the line and the field.
+pub fn read_scenario(path: &Path) -> Result<ScenarioFile, ScenarioError> {
+    let display = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        path: display.clone(),
+        source,
+    })?;
+    toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+        path: display,
+        message: e.to_string(),
+    })
+}
+
+/// How far the published tube reaches past the obstacle, m: the car re-plans
+/// a 105 m horizon from wherever it is for several seconds.
+pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
+
+/// The tubes of a run: the plain road until the obstacle appears, then the
+/// lane-change tube with the obstacle `obstacle_m` ahead of where a car
+/// cruising from the origin then is.
+#[derive(Debug, Clone)]
+pub struct TubeSchedule {
+    pub appears_s: f64,
+    plain: DrivableTube,
+    with_obstacle: DrivableTube,
+}
+
+impl TubeSchedule {
+    pub fn new(spec: &RoadSpec, appears_s: f64) -> Result<Self, ScenarioError> {
+        if !(appears_s.is_finite() && appears_s >= 0.0) {
+            return Err(ScenarioError::AppearTime(appears_s));
+        }
+        let travelled = spec.speed_m_s * appears_s;
+        // Long enough for a closed loop that re-plans 3 s ahead for several seconds.
+        let end_m = spec
+            .end_m
+            .max(spec.obstacle_m + TUBE_LENGTH_PAST_OBSTACLE_M)
+            + travelled;
+        let shifted = RoadSpec {
+            obstacle_m: spec.obstacle_m + travelled,
+            end_m,
+            ..spec.clone()
+        };
+        let plain = plain_road(&shifted)?;
+        let with_obstacle = generate(&shifted, &VehicleParams::default())?.tube;
+        Ok(Self {
+            appears_s,
+            plain,
+            with_obstacle,
+        })
+    }
+
+    /// The tube at simulated time `t_s` and whether it holds the obstacle.
+    pub fn at(&self, t_s: f64) -> (&DrivableTube, bool) {
+        if t_s + 1e-9 >= self.appears_s {
+            (&self.with_obstacle, true)
+        } else {
+            (&self.plain, false)
+        }
+    }
+
+    pub fn with_obstacle(&self) -> &DrivableTube {
+        &self.with_obstacle
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
+
+    #[test]
+    fn the_obstacle_appears_on_schedule() {
+        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.5).unwrap();
+        let (before, present) = schedule.at(0.4);
+        assert!(!present);
+        before.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+        let (after, present) = schedule.at(0.5);
+        assert!(present);
+        after.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+        // 55 m ahead of the car at 0.5 s: the car cruises 17.5 m meanwhile.
+        after.check_start([17.0, -0.3], 105.0).unwrap();
+    }
+
+    #[test]
+    fn scenario_file_errors_name_the_line_and_field() {
+        let dir = std::env::temp_dir().join(format!("cis-scenario-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.toml");
+        std::fs::write(
+            &path,
+            "obstacle_appears_s = 0.5\n[road]\nradius_m = \"wide\"\n",
+        )
+        .unwrap();
+        let text = read_scenario(&path).unwrap_err().to_string();
+        assert!(
+            text.contains("bad.toml") && text.contains("line 3") && text.contains("radius_m"),
+            "{text}"
+        );
+        std::fs::write(
+            &path,
+            "obstacle_appears_s = 0.5\n[road]\nradius_m = 400.0\nside = \"inside\"\n",
+        )
+        .unwrap();
+        let scenario = read_scenario(&path).unwrap();
+        assert_eq!(scenario.road.radius_m, Some(400.0));
+        std::fs::remove_dir_all(dir).ok();
+    }
+}

@@ -1,0 +1,277 @@
+//! One planning cycle: take, plan (build, solve, verify inside the
+//! planner), publish; each a span of the cycle's audit.
+
+use std::time::Duration;
+
+use cis_core::wire::{AuditRecord, CommandKind, CommandMsg, PlanMsg, StateMsg, TubeMsg};
+use cis_planner::audit::AuditHandle;
+use cis_planner::mpc::MpcController;
+use cis_transport::receiver::ReceiveCounters;
+use cis_transport::{monotonic_ns, services, Sender};
+use iceoryx2::prelude::*;
+use serde_json::Value;
+use tracing::field::Empty;
+
+use crate::Args;
+
+pub struct Loop {
+    lockstep: bool,
+    max_state_age_ns: u64,
+    max_tube_age_ns: u64,
+    deadline: Option<Duration>,
+    controller: MpcController,
+    commands: Sender<CommandMsg>,
+    plans: Sender<PlanMsg>,
+    audits: Sender<AuditRecord>,
+    audit: AuditHandle,
+    pending: Option<StateMsg>,
+    tube: Option<TubeMsg>,
+    last_answer: Option<CommandMsg>,
+    cycles: u64,
+    dropped: u64,
+    rejected: u64,
+}
+
+impl Loop {
+    pub fn new(
+        node: &Node<ipc::Service>,
+        args: &Args,
+        controller: MpcController,
+        deadline: Option<Duration>,
+        audit: AuditHandle,
+    ) -> Result<Self, String> {
+        let id = args.publisher_id;
+        Ok(Self {
+            lockstep: args.lockstep,
+            max_state_age_ns: (args.max_state_age * 1e6) as u64,
+            max_tube_age_ns: (args.max_tube_age * 1e6) as u64,
+            deadline,
+            controller,
+            commands: Sender::new(node, services::COMMAND, id).map_err(|e| e.to_string())?,
+            plans: Sender::new(node, services::PLAN, id).map_err(|e| e.to_string())?,
+            audits: Sender::new(node, services::AUDIT, id).map_err(|e| e.to_string())?,
+            audit,
+            pending: None,
+            tube: None,
+            last_answer: None,
+            cycles: 0,
+            dropped: 0,
+            rejected: 0,
+        })
+    }
+
+    pub fn cycles(&self) -> u64 {
+        self.cycles
+    }
+
+    pub fn on_state(&mut self, state: StateMsg) {
+        if state.cycle_start {
+            self.pending = Some(state);
+        }
+    }
+
+    pub fn on_tube(&mut self, tube: TubeMsg) {
+        self.tube = Some(tube);
+    }
+
+    pub fn counters(
+        &mut self,
+        states: ReceiveCounters,
+        tubes: ReceiveCounters,
+    ) -> Result<(), String> {
+        self.dropped = states.out_of_order + tubes.out_of_order;
+        self.rejected = states.rejected + tubes.rejected;
+        Ok(())
+    }
+
+    /// Plans the pending cycle if its inputs are there.
+    pub fn try_plan(&mut self) -> Result<(), String> {
+        let Some(state) = self.pending else {
+            return Ok(());
+        };
+        if let Some(answer) = self.last_answer {
+            if state.cycle < answer.cycle {
+                self.pending = None;
+                return Ok(());
+            }
+            if state.cycle == answer.cycle {
+                // The sim repeated the cycle's state: repeat the answer.
+                self.pending = None;
+                return self
+                    .commands
+                    .send(&CommandMsg {
+                        header: self.commands.next_header(),
+                        ..answer
+                    })
+                    .map(|_| ())
+                    .map_err(|e| e.to_string());
+            }
+        }
+        if self.lockstep && self.tube.as_ref().is_none_or(|t| t.cycle < state.cycle) {
+            return Ok(()); // wait for this cycle's tube
+        }
+        self.pending = None;
+        self.run_cycle(state)
+    }
+
+    fn run_cycle(&mut self, state: StateMsg) -> Result<(), String> {
+        let taken_ns = monotonic_ns();
+        let span = tracing::info_span!(
+            "cycle",
+            cycle = state.cycle,
+            state_sequence = state.header.sequence,
+            kind = Empty,
+            status = Empty,
+            deadline_ns = self.deadline.map(|d| d.as_nanos() as u64).unwrap_or(0),
+            deadline_met = Empty,
+            state_to_take_ns = taken_ns.saturating_sub(state.header.stamp_ns),
+            state_to_command_ns = Empty,
+            command_to_apply_ns = state.command_latency_ns,
+            dropped_stale_sequences = self.dropped,
+            rejected_messages = self.rejected,
+        );
+        let entered = span.enter();
+        let take = tracing::info_span!("take").entered();
+        let tube = self.tube.clone();
+        let stale = |stamp: u64, limit: u64| taken_ns.saturating_sub(stamp) > limit;
+        let input_problem = match &tube {
+            None => Some("no tube received yet".to_owned()),
+            Some(_) if stale(state.header.stamp_ns, self.max_state_age_ns) => Some(format!(
+                "state {} is {:.0} ms old",
+                state.header.sequence,
+                taken_ns.saturating_sub(state.header.stamp_ns) as f64 * 1e-6
+            )),
+            Some(t) if !self.lockstep && stale(t.header.stamp_ns, self.max_tube_age_ns) => {
+                Some(format!(
+                    "tube {} is {:.0} ms old",
+                    t.header.sequence,
+                    taken_ns.saturating_sub(t.header.stamp_ns) as f64 * 1e-6
+                ))
+            }
+            _ => None,
+        };
+        drop(take);
+
+        let decision = match (&tube, input_problem) {
+            (Some(tube), None) => {
+                self.controller
+                    .cycle(state.cycle, &state.state, &tube.tube, tube.obstacle_present)
+            }
+            (_, problem) => {
+                let reason = problem.unwrap_or_default();
+                tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane, brake)");
+                cis_planner::mpc::CycleDecision {
+                    kind: CommandKind::Fallback,
+                    rates: [0.0, 0.0],
+                    brake_request: true,
+                    plan: None,
+                    source_plan_cycle: None,
+                    status: "stale_input".into(),
+                    iterations: 0,
+                    build_s: 0.0,
+                    solve_s: 0.0,
+                    verify_s: 0.0,
+                    failure: Some(reason),
+                }
+            }
+        };
+        if let Some(why) = &decision.failure {
+            match decision.kind {
+                CommandKind::Shifted => {
+                    tracing::warn!(cycle = state.cycle, %why, "no new verified plan: continuing on the previous one, shifted")
+                }
+                CommandKind::Fallback => {
+                    tracing::warn!(cycle = state.cycle, %why, "no verified plan at all: fallback (hold the lane, brake)")
+                }
+                _ => {}
+            }
+        }
+
+        let publish = tracing::info_span!("publish").entered();
+        let command = CommandMsg {
+            header: self.commands.next_header(),
+            source_state_sequence: state.header.sequence,
+            source_state_stamp_ns: state.header.stamp_ns,
+            cycle: state.cycle,
+            kind: decision.kind,
+            steering_rates_rad_s: decision.rates,
+            brake_request: decision.brake_request,
+        };
+        self.commands.send(&command).map_err(|e| e.to_string())?;
+        let published_ns = monotonic_ns();
+        if let Some(plan) = &decision.plan {
+            let message = PlanMsg {
+                header: self.plans.next_header(),
+                source_state_sequence: state.header.sequence,
+                source_state_stamp_ns: state.header.stamp_ns,
+                cycle: state.cycle,
+                kind: decision.kind,
+                controls_rad_s: plan.controls.clone(),
+                states: plan.states.clone(),
+                peak_slip_deg: plan.peak_slip_deg,
+                solve_status: decision.status.clone(),
+                iterations: decision.iterations as u32,
+                solve_ns: (decision.solve_s * 1e9) as u64,
+            };
+            self.plans.send(&message).map_err(|e| e.to_string())?;
+        }
+        drop(publish);
+        let state_to_command_ns = published_ns.saturating_sub(state.header.stamp_ns);
+        let within =
+            |limit: Duration| published_ns.saturating_sub(taken_ns) <= limit.as_nanos() as u64;
+        let deadline_met =
+            decision.status != "deadline_exceeded" && self.deadline.is_none_or(within);
+        span.record(
+            "kind",
+            format!("{:?}", decision.kind).to_lowercase().as_str(),
+        );
+        span.record("status", decision.status.as_str());
+        span.record("deadline_met", deadline_met);
+        span.record("state_to_command_ns", state_to_command_ns);
+        drop(entered);
+        drop(span);
+        self.last_answer = Some(command);
+        self.cycles += 1;
+        self.publish_audit(&state, &decision)
+    }
+
+    /// Publishes the record the audit layer wrote for the cycle that just closed.
+    fn publish_audit(
+        &mut self,
+        state: &StateMsg,
+        decision: &cis_planner::mpc::CycleDecision,
+    ) -> Result<(), String> {
+        let Some(record) = self.audit.take() else {
+            return Ok(());
+        };
+        let ns = |key: &str| record.get(key).and_then(Value::as_u64).unwrap_or(0);
+        let message = AuditRecord {
+            header: self.audits.next_header(),
+            cycle: state.cycle,
+            state_sequence: state.header.sequence,
+            kind: decision.kind,
+            solve_status: decision.status.clone(),
+            iterations: decision.iterations as u32,
+            take_ns: ns("take_ns"),
+            build_ns: ns("build_ns"),
+            solve_ns: ns("solve_ns"),
+            verify_ns: ns("verify_ns"),
+            publish_ns: ns("publish_ns"),
+            cycle_ns: ns("cycle_ns"),
+            state_to_take_ns: ns("state_to_take_ns"),
+            state_to_command_ns: ns("state_to_command_ns"),
+            deadline_ns: ns("deadline_ns"),
+            deadline_met: record
+                .get("deadline_met")
+                .and_then(Value::as_bool)
+                .unwrap_or(false),
+            dropped_stale_sequences: self.dropped,
+            rejected_messages: self.rejected,
+            command_to_apply_ns: state.command_latency_ns,
+        };
+        self.audits
+            .send(&message)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+}

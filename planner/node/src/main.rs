@@ -1,0 +1,139 @@
+//! `planner`: the CIS planner process. On each 100 ms cycle (the sim's
+//! cycle-start state) it takes the newest state and tube, solves the MPC
+//! warm-started from the previous plan, and publishes the command, the plan
+//! and the cycle's audit record. It never publishes a plan the verifier
+//! rejected.
+
+mod cycle;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use cis_core::wire::{StateMsg, TubeMsg};
+use cis_planner::audit::AuditLayer;
+use cis_planner::mpc::MpcController;
+use cis_planner::{Planner, PlannerOptions};
+use cis_transport::{services, Receiver};
+use clap::Parser;
+use iceoryx2::prelude::*;
+use tracing_subscriber::layer::SubscriberExt;
+use tracing_subscriber::util::SubscriberInitExt;
+use tracing_subscriber::Layer;
+
+/// Plan collision-imminent steering each 100 ms cycle over iceoryx2.
+#[derive(Parser)]
+#[command(name = "planner", version)]
+pub struct Args {
+    /// Lockstep with `vehicle-sim --lockstep`: plan each cycle with that
+    /// cycle's tube, without a deadline unless one is given.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Bound on each solve, ms (default 80 in real time, none in lockstep; 0 = none).
+    #[arg(long, value_name = "MS")]
+    pub deadline: Option<f64>,
+    /// Steer the rear axle too.
+    #[arg(long)]
+    pub four_wheel: bool,
+    /// A state older than this at the start of a cycle is stale: fall back, ms.
+    #[arg(long, value_name = "MS", default_value_t = 250.0)]
+    pub max_state_age: f64,
+    /// A tube older than this is stale: fall back, ms.
+    #[arg(long, value_name = "MS", default_value_t = 500.0)]
+    pub max_tube_age: f64,
+    /// The audit file: one JSON line per planning cycle.
+    #[arg(long, value_name = "FILE", default_value = "out/audit.jsonl")]
+    pub audit: PathBuf,
+    /// Publisher id in the message headers.
+    #[arg(long, default_value_t = 3)]
+    pub publisher_id: u32,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("planner: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    let file = std::fs::File::create(&args.audit)
+        .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
+    let (audit_layer, audit) = AuditLayer::new(Box::new(std::io::BufWriter::new(file)));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // RUST_LOG filters the log only; the audit layer sees every cycle.
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_filter(filter),
+        )
+        .with(audit_layer)
+        .init();
+
+    let deadline = match args.deadline {
+        Some(ms) if ms > 0.0 => Some(Duration::from_secs_f64(ms * 1e-3)),
+        Some(_) => None,
+        None if args.lockstep => None,
+        None => Some(Duration::from_millis(80)),
+    };
+    let options = PlannerOptions {
+        four_wheel: args.four_wheel,
+        max_solve_time: deadline,
+        ..PlannerOptions::default()
+    };
+    let controller = MpcController::new(Planner::new(options).map_err(|e| e.to_string())?);
+
+    let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
+    let states: Receiver<StateMsg> =
+        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
+    let tubes: Receiver<TubeMsg> =
+        Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
+    let mut looper = cycle::Loop::new(&node, args, controller, deadline, audit)?;
+
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("waitset: {e:?}"))?;
+    let _state_guard = waitset
+        .attach_notification(states.listener())
+        .map_err(|e| format!("{e:?}"))?;
+    let _tube_guard = waitset
+        .attach_notification(tubes.listener())
+        .map_err(|e| format!("{e:?}"))?;
+    tracing::info!(
+        lockstep = args.lockstep,
+        deadline_ms = deadline.map(|d| d.as_secs_f64() * 1e3),
+        "planner waits for states"
+    );
+    let mut failure = None;
+    let result = waitset.wait_and_process(|_| {
+        let outcome = states
+            .drain(|s| looper.on_state(s))
+            .and_then(|_| tubes.drain(|t| looper.on_tube(t)))
+            .map_err(|e| e.to_string())
+            .and_then(|_| looper.counters(states.counters(), tubes.counters()))
+            .and_then(|_| looper.try_plan());
+        match outcome {
+            Ok(()) => CallbackProgression::Continue,
+            Err(message) => {
+                failure = Some(message);
+                CallbackProgression::Stop
+            }
+        }
+    });
+    if let Some(message) = failure {
+        return Err(message);
+    }
+    let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
+    tracing::info!(?outcome, cycles = looper.cycles(), "planner stops");
+    Ok(())
+}

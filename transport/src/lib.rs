@@ -1,0 +1,72 @@
+//! iceoryx2 transport for the CIS processes on one host.
+//!
+//! Every topic is a publish-subscribe service of `postcard` bytes (see
+//! `cis_core::wire` for why) plus an event service: a [`Sender`] notifies
+//! after each send, and a [`Receiver`]'s listener wakes the subscriber's
+//! WaitSet. Nothing here polls.
+
+pub mod clock;
+pub mod receiver;
+pub mod sender;
+pub mod services;
+
+pub use clock::monotonic_ns;
+pub use receiver::Receiver;
+pub use sender::Sender;
+
+use iceoryx2::prelude::*;
+
+/// A transport failure, with the iceoryx2 error as text.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("iceoryx2 {operation} failed for {service}: {reason}")]
+    Ipc {
+        operation: &'static str,
+        service: String,
+        reason: String,
+    },
+    #[error("message for {service} does not fit: {reason}")]
+    Encode { service: String, reason: String },
+}
+
+impl TransportError {
+    pub(crate) fn ipc(
+        operation: &'static str,
+        service: &str,
+        reason: impl std::fmt::Debug,
+    ) -> Self {
+        Self::Ipc {
+            operation,
+            service: service.to_owned(),
+            reason: format!("{reason:?}"),
+        }
+    }
+}
+
+/// Creates this process's iceoryx2 node. Creation also removes the stale
+/// resources of dead nodes (iceoryx2's `cleanup_dead_nodes_on_creation`),
+/// so a process restarted after `kill -9` finds its services usable.
+pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
+    let node_name: NodeName = name
+        .try_into()
+        .map_err(|e| TransportError::ipc("node name", name, e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .create::<ipc::Service>()
+        .map_err(|e| TransportError::ipc("node creation", name, e))
+}
+
+/// Removes the stale resources of every dead node; returns how many.
+pub fn cleanup_dead_nodes() -> Result<usize, TransportError> {
+    let mut removed = 0;
+    Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                removed += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::ipc("node listing", "*", e))?;
+    Ok(removed)
+}

@@ -1,0 +1,108 @@
+//! The end of a run: write the actual trajectory and judge it with the
+//! planner's verifier (path constraints: tube, slips, steering limits).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use cis_core::model::slip_angles_rad;
+use cis_core::verify::{check_trajectory, VerifierSetup};
+use cis_core::{DrivableTube, Horizon, VehicleParams, VerifierTolerances};
+use serde_json::json;
+use vehicle_sim::plant::{PlantCounters, PlantSettings};
+
+use crate::Sample;
+
+/// Writes `out` (JSON) and a CSV beside it, prints the outcome, and returns
+/// whether the car stayed inside the tube within every path limit.
+pub fn finish(
+    out: &Path,
+    samples: &[Sample],
+    tube: Option<&DrivableTube>,
+    settings: &PlantSettings,
+    kinds: &BTreeMap<&'static str, u64>,
+    brake_requests: u64,
+    counters: PlantCounters,
+) -> Result<bool, String> {
+    // Slips as the planner's model sees them (its parameters, not the plant's).
+    let model = VehicleParams::default();
+    let rows: Vec<Vec<f64>> = samples
+        .iter()
+        .map(|s| {
+            let [af, ar] = slip_angles_rad(&model, &s.state);
+            let mut row = vec![s.t_s];
+            row.extend_from_slice(&s.state);
+            row.extend([af.to_degrees(), ar.to_degrees()]);
+            row
+        })
+        .collect();
+    let trajectory: Vec<_> = samples.iter().map(|s| s.state).collect();
+    let (inside, peak, worst) = match tube {
+        Some(tube) => {
+            let setup = VerifierSetup {
+                params: &model,
+                limits: &settings.limits,
+                horizon: &Horizon::default(),
+                tube,
+                four_wheel: settings.four_wheel,
+                tolerances: &VerifierTolerances::default(),
+            };
+            let verdict = check_trajectory(&setup, &trajectory);
+            let worst = verdict.largest_violation().map(|v| v.to_string());
+            (Some(verdict.feasible), verdict.peak_slip_deg, worst)
+        }
+        None => {
+            let peak = rows
+                .iter()
+                .flat_map(|r| [r[9].abs(), r[10].abs()])
+                .fold(0.0, f64::max);
+            (None, peak, Some("no tube was received".to_owned()))
+        }
+    };
+    let report = json!({
+        "dt_s": 0.01,
+        "columns": ["t", "x", "y", "psi", "u", "v", "omega", "delta_f", "delta_r", "alpha_f_deg", "alpha_r_deg"],
+        "trajectory": rows,
+        "inside_tube": inside,
+        "peak_slip_deg": peak,
+        "largest_violation": worst,
+        "commands": kinds,
+        "brake_requests": brake_requests,
+        "clamped_rate_commands": counters.clamped_rates,
+        "angle_limited_steps": counters.angle_limited_steps,
+        "rejected_commands": counters.rejected_commands,
+        "plant": { "mu": settings.params.tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator_lag_s },
+        "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
+    });
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    std::fs::write(out, report.to_string())
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    let csv_path = out.with_extension("csv");
+    let mut csv = String::from("t,x,y,psi,u,v,omega,delta_f,delta_r,alpha_f_deg,alpha_r_deg\n");
+    for row in &rows {
+        let line: Vec<String> = row.iter().map(|v| format!("{v}")).collect();
+        csv.push_str(&line.join(","));
+        csv.push('\n');
+    }
+    std::fs::write(&csv_path, csv)
+        .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+
+    let verdict_text = match inside {
+        Some(true) => "INSIDE the tube, every path limit held".to_owned(),
+        Some(false) => format!(
+            "LEFT the tube or broke a limit: {}",
+            worst.clone().unwrap_or_default()
+        ),
+        None => "not judged: no tube was received".to_owned(),
+    };
+    println!("vehicle-sim: {} samples, {verdict_text}", samples.len());
+    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; fallback brake requests {brake_requests}; clamped {}", counters.clamped_rates);
+    println!(
+        "vehicle-sim: wrote {} and {}",
+        out.display(),
+        csv_path.display()
+    );
+    Ok(inside == Some(true))
+}
