@@ -1,1 +1,166 @@
-//! Scenario tests live in `tests/`; this crate has no library code.
+//! Harness for the multi-process tests: builds the real binaries once, runs
+//! them in a namespace of their own (so tests can run in parallel), and
+//! collects what they wrote. No stand-ins: real iceoryx2, real IPOPT.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+
+/// Directory of the release binaries (beside this test's executable).
+pub fn bin_dir() -> PathBuf {
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            // `cargo test` builds only this package's targets; build the processes.
+            let status = Command::new(env!("CARGO"))
+                .args([
+                    "build",
+                    "--release",
+                    "--quiet",
+                    "-p",
+                    "perception-stub",
+                    "-p",
+                    "planner-node",
+                    "-p",
+                    "vehicle-sim",
+                    "-p",
+                    "cis-planner",
+                    "--bins",
+                ])
+                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+                .status()
+                .expect("run cargo build");
+            assert!(status.success(), "building the process binaries failed");
+            let exe = std::env::current_exe().expect("test executable path");
+            exe.parent()
+                .and_then(Path::parent)
+                .expect("target/release")
+                .to_path_buf()
+        })
+        .clone()
+}
+
+/// The processes of one run; killed when dropped.
+pub struct Processes {
+    children: Vec<(String, Child)>,
+    pub namespace: String,
+    pub dir: PathBuf,
+}
+
+impl Processes {
+    pub fn new(name: &str) -> Self {
+        let namespace = format!("test-{name}-{}", std::process::id());
+        let dir = std::env::temp_dir().join(&namespace);
+        std::fs::create_dir_all(&dir).expect("scratch dir");
+        Self {
+            children: Vec::new(),
+            namespace,
+            dir,
+        }
+    }
+
+    pub fn command(&self, binary: &str) -> Command {
+        let mut command = Command::new(bin_dir().join(binary));
+        command
+            .env("CIS_IPC_NAMESPACE", &self.namespace)
+            .env("RUST_LOG", "warn")
+            .current_dir(&self.dir);
+        command
+    }
+
+    /// Starts a background process, its stderr in `<name>.log`.
+    pub fn spawn(&mut self, name: &str, mut command: Command) {
+        let log = std::fs::File::create(self.dir.join(format!("{name}.log"))).expect("log file");
+        let child = command
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {name}: {e}"));
+        self.children.push((name.to_owned(), child));
+    }
+
+    /// Asks every background process to stop (SIGTERM) and waits.
+    pub fn stop(&mut self) {
+        for (_, child) in &self.children {
+            let _ = Command::new("kill")
+                .args(["-TERM", &child.id().to_string()])
+                .status();
+        }
+        for (_, child) in &mut self.children {
+            let _ = child.wait();
+        }
+        self.children.clear();
+    }
+
+    /// Sends SIGINT to every background process (as Ctrl-C does) and
+    /// returns their exit codes.
+    pub fn interrupt(&mut self) -> Vec<(String, Option<i32>)> {
+        for (_, child) in &self.children {
+            let _ = Command::new("kill")
+                .args(["-INT", &child.id().to_string()])
+                .status();
+        }
+        let codes = self
+            .children
+            .iter_mut()
+            .map(|(name, child)| (name.clone(), child.wait().ok().and_then(|s| s.code())))
+            .collect();
+        self.children.clear();
+        codes
+    }
+
+    pub fn read(&self, file: &str) -> String {
+        std::fs::read_to_string(self.dir.join(file)).unwrap_or_default()
+    }
+}
+
+impl Drop for Processes {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.children {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// What a closed-loop run produced.
+pub struct Outcome {
+    pub sim_exit: Option<i32>,
+    pub sim_stdout: String,
+    pub trajectory: serde_json::Value,
+    pub audit: Vec<serde_json::Value>,
+    pub processes: Processes,
+}
+
+/// Runs perception-stub, planner and vehicle-sim to the end of the sim's run.
+pub fn closed_loop(name: &str, perception: &[&str], planner: &[&str], sim: &[&str]) -> Outcome {
+    let mut processes = Processes::new(name);
+    let mut command = processes.command("perception-stub");
+    command.args(perception);
+    processes.spawn("perception", command);
+    let mut command = processes.command("planner");
+    command.args(["--audit", "audit.jsonl"]).args(planner);
+    processes.spawn("planner", command);
+    let output = processes
+        .command("vehicle-sim")
+        .args(["--out", "trajectory.json"])
+        .args(sim)
+        .stderr(Stdio::piped())
+        .output()
+        .expect("run vehicle-sim");
+    processes.stop();
+    let trajectory =
+        serde_json::from_str(&processes.read("trajectory.json")).unwrap_or(serde_json::Value::Null);
+    let audit = processes
+        .read("audit.jsonl")
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    Outcome {
+        sim_exit: output.status.code(),
+        sim_stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
+        trajectory,
+        audit,
+        processes,
+    }
+}

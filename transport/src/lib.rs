@@ -14,6 +14,7 @@ pub use clock::monotonic_ns;
 pub use receiver::Receiver;
 pub use sender::Sender;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
 /// A transport failure, with the iceoryx2 error as text.
@@ -47,13 +48,45 @@ impl TransportError {
 /// resources of dead nodes (iceoryx2's `cleanup_dead_nodes_on_creation`),
 /// so a process restarted after `kill -9` finds its services usable.
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
+    let name = &node_name(name);
     let node_name: NodeName = name
+        .as_str()
         .try_into()
         .map_err(|e| TransportError::ipc("node name", name, e))?;
     NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
         .map_err(|e| TransportError::ipc("node creation", name, e))
+}
+
+/// The node name in this run's namespace: `name@namespace`.
+pub fn node_name(name: &str) -> String {
+    match std::env::var(services::NAMESPACE_ENV) {
+        Ok(namespace) if !namespace.is_empty() => format!("{name}@{namespace}"),
+        _ => name.to_owned(),
+    }
+}
+
+/// Names of the nodes of `namespace` on this host, alive (`true`) or dead.
+pub fn list_nodes(namespace: &str) -> Result<Vec<(String, bool)>, TransportError> {
+    let suffix = format!("@{namespace}");
+    let mut nodes = Vec::new();
+    Node::<ipc::Service>::list(Config::global_config(), |state| {
+        let (details, alive) = match &state {
+            NodeState::Alive(view) => (view.details().clone(), true),
+            NodeState::Dead(view) => (view.details().clone(), false),
+            _ => (None, false),
+        };
+        if let Some(details) = details {
+            let name = details.name().to_string();
+            if name.ends_with(&suffix) {
+                nodes.push((name, alive));
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::ipc("node listing", "*", e))?;
+    Ok(nodes)
 }
 
 /// Removes the stale resources of every dead node; returns how many.

@@ -75,6 +75,9 @@ pub struct PlanArgs {
     /// Write an SVG plot: road, tube, obstacle and trajectory; slips and steering against time.
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Overlay an actual trajectory on the plot (the JSON `vehicle-sim` writes).
+    #[arg(long, value_name = "FILE", requires = "plot")]
+    actual: Option<PathBuf>,
 }
 
 pub fn run(args: &PlanArgs) -> ExitCode {
@@ -134,6 +137,13 @@ pub fn run(args: &PlanArgs) -> ExitCode {
     }
     if let Some(path) = &args.plot {
         let points = report::trajectory_points(&plan, &params);
+        let actual = match args.actual.as_deref().map(report::read_actual).transpose() {
+            Ok(actual) => actual,
+            Err(e) => {
+                eprintln!("cis plan: {e}");
+                return ExitCode::from(2);
+            }
+        };
         let title = format!(
             "CIS {}: peak slip {:.2} deg ({})",
             args_label(args),
@@ -151,7 +161,7 @@ pub fn run(args: &PlanArgs) -> ExitCode {
             tube_right: &scenario.tube.right,
             obstacle: &scenario.obstacle,
             planned: &points,
-            actual: None,
+            actual: actual.as_deref(),
             slip_limit_deg: planner.options().verifier.slip_limit_deg,
         };
         if let Err(e) = plot::render_svg(path, &data) {

@@ -88,3 +88,38 @@ pub fn trajectory_points(plan: &Plan, params: &VehicleParams) -> Vec<TrajectoryP
         })
         .collect()
 }
+
+/// Reads the actual trajectory written by `vehicle-sim` (rows `[t, x, y,
+/// psi, u, v, omega, delta_f, delta_r, alpha_f_deg, alpha_r_deg]`).
+pub fn read_actual(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let value: Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))?;
+    let rows = value["trajectory"]
+        .as_array()
+        .ok_or_else(|| format!("{}: no \"trajectory\" array", path.display()))?;
+    rows.iter()
+        .enumerate()
+        .map(|(i, row)| {
+            let numbers: Option<Vec<f64>> = row
+                .as_array()
+                .map(|r| r.iter().filter_map(Value::as_f64).collect());
+            match numbers {
+                Some(n) if n.len() == 11 => Ok(TrajectoryPoint {
+                    t_s: n[0],
+                    x_m: n[1],
+                    y_m: n[2],
+                    alpha_f_deg: n[9],
+                    alpha_r_deg: n[10],
+                    delta_f_deg: n[7].to_degrees(),
+                    delta_r_deg: n[8].to_degrees(),
+                }),
+                _ => Err(format!(
+                    "{}: trajectory row {i} is not 11 numbers",
+                    path.display()
+                )),
+            }
+        })
+        .collect()
+}
