@@ -1,0 +1,89 @@
+//! Cost of the per-cycle latency audit: the six spans of a planning cycle
+//! with the audit layer writing its JSON line, against the same spans with
+//! no subscriber. Reports the median and p99 per cycle, in microseconds.
+
+use std::time::Instant;
+
+use cis_planner::audit::AuditLayer;
+use tracing::field::Empty;
+use tracing_subscriber::layer::SubscriberExt;
+
+const CYCLES: usize = 20_000;
+
+fn one_cycle(cycle: u64) {
+    let span = tracing::info_span!(
+        "cycle",
+        cycle,
+        state_sequence = cycle * 10,
+        kind = Empty,
+        status = Empty,
+        deadline_ns = 80_000_000u64,
+        deadline_met = Empty,
+        state_to_take_ns = 40_000u64,
+        state_to_command_ns = Empty,
+        command_to_apply_ns = 150_000u64,
+        dropped_stale_sequences = 0u64,
+        rejected_messages = 0u64,
+    );
+    let entered = span.enter();
+    drop(tracing::info_span!("take").entered());
+    drop(tracing::info_span!("build").entered());
+    let solve = tracing::info_span!(
+        "solve",
+        iterations = Empty,
+        status = Empty,
+        warm_started = true
+    )
+    .entered();
+    solve.record("iterations", 12u64);
+    solve.record("status", "succeeded");
+    drop(solve);
+    drop(tracing::info_span!("verify", feasible = true).entered());
+    drop(tracing::info_span!("publish").entered());
+    span.record("kind", "plan");
+    span.record("status", "succeeded");
+    span.record("deadline_met", true);
+    span.record("state_to_command_ns", 60_000_000u64);
+    drop(entered);
+}
+
+fn time_cycles() -> Vec<f64> {
+    (0..CYCLES as u64)
+        .map(|cycle| {
+            let started = Instant::now();
+            one_cycle(cycle);
+            started.elapsed().as_secs_f64() * 1e6
+        })
+        .collect()
+}
+
+fn report(name: &str, mut us: Vec<f64>) -> f64 {
+    us.sort_by(f64::total_cmp);
+    let at = |q: f64| us[((us.len() as f64 - 1.0) * q).round() as usize];
+    println!(
+        "{name:<36} median {:>7.2} us  p99 {:>7.2} us",
+        at(0.5),
+        at(0.99)
+    );
+    at(0.5)
+}
+
+fn main() {
+    let bare = report("spans, no subscriber", time_cycles());
+    let path = std::env::temp_dir().join(format!("cis-audit-bench-{}.jsonl", std::process::id()));
+    let file = std::fs::File::create(&path).expect("audit file");
+    let (layer, handle) = AuditLayer::new(Box::new(std::io::BufWriter::new(file)));
+    let audited =
+        tracing::subscriber::with_default(tracing_subscriber::registry().with(layer), || {
+            let times = time_cycles();
+            assert!(handle.take().is_some());
+            report("spans + audit layer + JSON line", times)
+        });
+    let lines = std::fs::read_to_string(&path)
+        .map(|t| t.lines().count())
+        .unwrap_or(0);
+    std::fs::remove_file(&path).ok();
+    assert_eq!(lines, CYCLES, "one line per cycle");
+    let overhead = audited - bare;
+    println!("audit overhead per cycle: {overhead:.2} us = {:.4}% of a 100 ms cycle, {:.3}% of a 5 ms one", overhead / 1e3, overhead / 50.0);
+}
