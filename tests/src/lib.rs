@@ -120,6 +120,10 @@ impl Drop for Processes {
             let _ = child.kill();
             let _ = child.wait();
         }
+        // Keep the logs of a failed test for diagnosis.
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
     }
 }
 

@@ -1,0 +1,91 @@
+//! Garbage, truncated and wrong-version bytes on the planner's input topics
+//! are rejected and counted; the planner keeps going and answers the next
+//! valid state.
+
+use std::time::{Duration, Instant};
+
+use cis_core::road::{generate, RoadSpec};
+use cis_core::wire::{self, AuditRecord, CommandKind, CommandMsg, StateMsg, TubeMsg};
+use cis_core::VehicleParams;
+use cis_tests::Processes;
+use cis_transport::{services, Receiver, Sender};
+use iceoryx2::prelude::*;
+
+/// Waits (event-woken, bounded) for the first message on `receiver`.
+fn wait_for<M: wire::WireMessage>(receiver: &Receiver<M>, timeout: Duration) -> Option<M> {
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().unwrap();
+    let _guard = waitset.attach_notification(receiver.listener()).unwrap();
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Some(m) = receiver.latest().unwrap() {
+            return Some(m);
+        }
+        waitset
+            .wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                deadline - Instant::now(),
+            )
+            .unwrap();
+    }
+    None
+}
+
+#[test]
+fn planner_rejects_bad_bytes_and_keeps_planning() {
+    let mut processes = Processes::new("badbytes");
+    let mut command = processes.command("planner");
+    command.args(["--lockstep", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", command);
+    std::env::set_var(services::NAMESPACE_ENV, &processes.namespace);
+
+    let node = cis_transport::create_node("bad-bytes-test").unwrap();
+    let mut states: Sender<StateMsg> = Sender::new(&node, services::STATE, 77).unwrap();
+    let mut tubes: Sender<TubeMsg> = Sender::new(&node, services::TUBE, 78).unwrap();
+    let commands: Receiver<CommandMsg> = Receiver::new(&node, services::COMMAND).unwrap();
+    let audits: Receiver<AuditRecord> = Receiver::new(&node, services::AUDIT).unwrap();
+    // Give the planner time to open its ports (it is event-driven: nothing is lost after that).
+    std::thread::sleep(Duration::from_millis(700));
+
+    let scenario = generate(&RoadSpec::default(), &VehicleParams::default()).unwrap();
+    let state = StateMsg {
+        header: states.next_header(),
+        sim_time_ns: 0,
+        state: scenario.initial_state,
+        cycle_start: true,
+        cycle: 0,
+        applied_command: None,
+        command_stale: false,
+        clamped_commands: 0,
+        command_latency_ns: None,
+    };
+    let good = wire::encode(&state);
+    let mut wrong_version = state;
+    wrong_version.header.version += 1;
+    states.send_raw(&[0xde, 0xad, 0xbe, 0xef]).unwrap();
+    states.send_raw(&good[..good.len() / 2]).unwrap();
+    states.send_raw(&wire::encode(&wrong_version)).unwrap();
+    tubes.send_raw(&[0xff; 64]).unwrap();
+
+    let tube = TubeMsg {
+        header: tubes.next_header(),
+        tube: scenario.tube,
+        obstacle_present: true,
+        cycle: 0,
+    };
+    tubes.send(&tube).unwrap();
+    states.send(&state).unwrap();
+
+    let answer =
+        wait_for(&commands, Duration::from_secs(20)).expect("the planner answered the valid state");
+    assert_eq!(answer.cycle, 0);
+    assert_eq!(answer.kind, CommandKind::Plan);
+    assert_eq!(answer.source_state_sequence, state.header.sequence);
+    let audit = wait_for(&audits, Duration::from_secs(5)).expect("an audit record");
+    assert_eq!(audit.rejected_messages, 4, "{audit:?}");
+    let log = processes.read("planner.log");
+    assert!(
+        log.contains("wire version"),
+        "the version mismatch is named in the log:\n{log}"
+    );
+    processes.stop();
+}
