@@ -62,9 +62,10 @@ struct Args {
     /// Print the tube with the obstacle as JSON and exit (no iceoryx2).
     #[arg(long)]
     print_json: bool,
-    /// Publisher id in the message headers.
-    #[arg(long, default_value_t = 1)]
-    publisher_id: u32,
+    /// Publisher id in the message headers (default: the process id, so that a
+    /// restarted process starts a new sequence that subscribers accept).
+    #[arg(long)]
+    publisher_id: Option<u32>,
 }
 
 fn main() -> ExitCode {
@@ -119,8 +120,12 @@ fn run(args: &Args) -> Result<(), String> {
     let node = cis_transport::create_node("perception-stub").map_err(|e| e.to_string())?;
     let states: Receiver<StateMsg> =
         Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
-    let mut tubes: Sender<TubeMsg> =
-        Sender::new(&node, services::TUBE, args.publisher_id).map_err(|e| e.to_string())?;
+    let mut tubes: Sender<TubeMsg> = Sender::new(
+        &node,
+        services::TUBE,
+        args.publisher_id.unwrap_or_else(std::process::id),
+    )
+    .map_err(|e| e.to_string())?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;

@@ -79,6 +79,15 @@ impl Processes {
         self.children.push((name.to_owned(), child));
     }
 
+    /// kill -9 of the named background process.
+    pub fn kill(&mut self, name: &str) {
+        if let Some(index) = self.children.iter().position(|(n, _)| n == name) {
+            let (_, mut child) = self.children.remove(index);
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
     /// Asks every background process to stop (SIGTERM) and waits.
     pub fn stop(&mut self) {
         for (_, child) in &self.children {

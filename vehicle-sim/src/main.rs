@@ -71,9 +71,10 @@ struct Args {
     /// Where to write the actual trajectory (JSON; a .csv beside it).
     #[arg(long, value_name = "FILE", default_value = "out/trajectory.json")]
     out: PathBuf,
-    /// Publisher id in the message headers.
-    #[arg(long, default_value_t = 2)]
-    publisher_id: u32,
+    /// Publisher id in the message headers (default: the process id, so that a
+    /// restarted process starts a new sequence that subscribers accept).
+    #[arg(long)]
+    publisher_id: Option<u32>,
 }
 
 /// One recorded sample: time and state, every 10 ms.
@@ -197,8 +198,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         Receiver::new(&node, services::COMMAND).map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
-    let sender: Sender<StateMsg> =
-        Sender::new(&node, services::STATE, args.publisher_id).map_err(|e| e.to_string())?;
+    let sender: Sender<StateMsg> = Sender::new(
+        &node,
+        services::STATE,
+        args.publisher_id.unwrap_or_else(std::process::id),
+    )
+    .map_err(|e| e.to_string())?;
     let mut sim = Sim {
         plant: Plant::new(settings.clone(), initial),
         sender,

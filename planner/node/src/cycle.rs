@@ -40,7 +40,7 @@ impl Loop {
         deadline: Option<Duration>,
         audit: AuditHandle,
     ) -> Result<Self, String> {
-        let id = args.publisher_id;
+        let id = args.publisher_id.unwrap_or_else(std::process::id);
         Ok(Self {
             lockstep: args.lockstep,
             max_state_age_ns: (args.max_state_age * 1e6) as u64,

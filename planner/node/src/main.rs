@@ -44,9 +44,10 @@ pub struct Args {
     /// The audit file: one JSON line per planning cycle.
     #[arg(long, value_name = "FILE", default_value = "out/audit.jsonl")]
     pub audit: PathBuf,
-    /// Publisher id in the message headers.
-    #[arg(long, default_value_t = 3)]
-    pub publisher_id: u32,
+    /// Publisher id in the message headers (default: the process id, so that a
+    /// restarted process starts a new sequence that subscribers accept).
+    #[arg(long)]
+    pub publisher_id: Option<u32>,
 }
 
 fn main() -> ExitCode {
