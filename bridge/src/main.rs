@@ -1,7 +1,286 @@
-//! `bridge`: the Zenoh bridge to remote hosts. Not built yet: it follows the
-//! iceoryx2 processes. It exits with an error rather than pretending to run.
+//! `bridge`: carries the local iceoryx2 topics to Zenoh for remote
+//! subscribers (dashboards, loggers, a second computer), event-woken, one
+//! sample per message with the source header in the attachment. The remote
+//! -> local direction is off unless enabled per topic, and its messages are
+//! validated like any other input.
 
-fn main() -> std::process::ExitCode {
-    eprintln!("bridge: not implemented yet; the Zenoh bridge is a later milestone");
-    std::process::ExitCode::from(2)
+mod reverse;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use cis_bridge::{attachment, check_vehicle_id, json_key, key, postcard_encoding};
+use cis_core::wire::{self, AuditRecord, CommandMsg, PlanMsg, StateMsg, TubeMsg, WireMessage};
+use cis_transport::{services, Receiver};
+use clap::Parser;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use zenoh::bytes::Encoding;
+use zenoh::Wait;
+
+/// Bridge the CIS topics between iceoryx2 on this host and Zenoh.
+#[derive(Parser)]
+#[command(name = "bridge", version)]
+struct Args {
+    /// Vehicle id: the second chunk of every key (`cis/<id>/...`).
+    #[arg(long, default_value = "veh1")]
+    vehicle_id: String,
+    /// Zenoh configuration (JSON5), e.g. deploy/zenoh/bridge.json5.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// Listen on this Zenoh endpoint (overrides the config), e.g. tcp/10.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Also publish every message as JSON under cis/<id>/json/<topic>.
+    #[arg(long)]
+    json_mirror: bool,
+    /// Accept this topic from remote peers into the local iceoryx2 service
+    /// (repeatable; off by default). `command` must be named explicitly.
+    #[arg(long, value_name = "TOPIC", value_parser = ["state", "tube", "command", "plan", "audit"])]
+    allow_remote: Vec<String>,
+}
+
+fn main() -> ExitCode {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("bridge: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Opens a Zenoh session from a config file plus endpoint overrides.
+pub fn open_session(
+    config: Option<&PathBuf>,
+    listen: &[String],
+    connect: &[String],
+) -> Result<zenoh::Session, String> {
+    let mut zconfig = match config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
+        None => zenoh::Config::default(),
+    };
+    let set = |zconfig: &mut zenoh::Config, path: &str, value: String| {
+        zconfig
+            .insert_json5(path, &value)
+            .map_err(|e| format!("zenoh config {path} = {value}: {e}"))
+    };
+    if config.is_none() {
+        // Without a file: a peer, no multicast scouting (slow, and it fails in containers).
+        set(&mut zconfig, "mode", "\"peer\"".into())?;
+        set(&mut zconfig, "scouting/multicast/enabled", "false".into())?;
+    }
+    if !listen.is_empty() {
+        set(
+            &mut zconfig,
+            "listen/endpoints",
+            serde_json::to_string(listen).map_err(|e| e.to_string())?,
+        )?;
+    }
+    if !connect.is_empty() {
+        set(
+            &mut zconfig,
+            "connect/endpoints",
+            serde_json::to_string(connect).map_err(|e| e.to_string())?,
+        )?;
+    }
+    zenoh::open(zconfig)
+        .wait()
+        .map_err(|e| format!("cannot open the zenoh session: {e}"))
+}
+
+/// One local topic forwarded to Zenoh.
+trait Lane {
+    fn listener(&self) -> &Listener<ipc::Service>;
+    fn pump(&self) -> Result<(), String>;
+}
+
+struct TopicLane<M> {
+    topic: &'static str,
+    receiver: Receiver<M>,
+    postcard: zenoh::pubsub::Publisher<'static>,
+    json: Option<zenoh::pubsub::Publisher<'static>>,
+    /// Messages the bridge itself injected from remote: not sent back.
+    skip_publisher: u32,
+}
+
+impl<M: WireMessage + serde::Serialize> Lane for TopicLane<M> {
+    fn listener(&self) -> &Listener<ipc::Service> {
+        self.receiver.listener()
+    }
+
+    fn pump(&self) -> Result<(), String> {
+        let mut failure = None;
+        self.receiver
+            .drain(|message| {
+                let header = *message.header();
+                if header.publisher_id == self.skip_publisher {
+                    return;
+                }
+                let attached = attachment::encode(&header);
+                if let Err(e) = self
+                    .postcard
+                    .put(wire::encode(&message))
+                    .attachment(attached.clone())
+                    .wait()
+                {
+                    failure = Some(format!("zenoh put on {}: {e}", self.topic));
+                }
+                if let Some(json) = &self.json {
+                    match serde_json::to_vec(&message) {
+                        Ok(bytes) => {
+                            if let Err(e) = json.put(bytes).attachment(attached).wait() {
+                                failure = Some(format!(
+                                    "zenoh put on the JSON mirror of {}: {e}",
+                                    self.topic
+                                ));
+                            }
+                        }
+                        Err(e) => tracing::warn!(topic = self.topic, %e, "cannot encode JSON"),
+                    }
+                }
+            })
+            .map_err(|e| e.to_string())?;
+        match failure {
+            Some(message) => {
+                // A lost remote link must not stop the local loop: log and go on.
+                tracing::warn!("{message}");
+                Ok(())
+            }
+            None => Ok(()),
+        }
+    }
+}
+
+fn lane<M: WireMessage + serde::Serialize + 'static>(
+    node: &Node<ipc::Service>,
+    session: &zenoh::Session,
+    args: &Args,
+    topic: &'static str,
+    service: &'static str,
+    skip_publisher: u32,
+) -> Result<Box<dyn Lane>, String> {
+    let receiver: Receiver<M> = Receiver::new(node, service).map_err(|e| e.to_string())?;
+    let postcard = session
+        .declare_publisher(key(&args.vehicle_id, topic))
+        .encoding(postcard_encoding(topic))
+        .wait()
+        .map_err(|e| format!("zenoh publisher for {topic}: {e}"))?;
+    let json = if args.json_mirror {
+        Some(
+            session
+                .declare_publisher(json_key(&args.vehicle_id, topic))
+                .encoding(Encoding::APPLICATION_JSON)
+                .wait()
+                .map_err(|e| format!("zenoh JSON publisher for {topic}: {e}"))?,
+        )
+    } else {
+        None
+    };
+    Ok(Box::new(TopicLane {
+        topic,
+        receiver,
+        postcard,
+        json,
+        skip_publisher,
+    }))
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    check_vehicle_id(&args.vehicle_id)?;
+    let session = open_session(args.zenoh_config.as_ref(), &args.listen, &[])?;
+    let reverse_publisher = std::process::id() | 0x8000_0000;
+    let _reverse = reverse::start(
+        &session,
+        &args.vehicle_id,
+        &args.allow_remote,
+        reverse_publisher,
+    )?;
+
+    let node = cis_transport::create_node("bridge").map_err(|e| e.to_string())?;
+    let lanes: Vec<Box<dyn Lane>> = vec![
+        lane::<StateMsg>(
+            &node,
+            &session,
+            args,
+            "state",
+            services::STATE,
+            reverse_publisher,
+        )?,
+        lane::<TubeMsg>(
+            &node,
+            &session,
+            args,
+            "tube",
+            services::TUBE,
+            reverse_publisher,
+        )?,
+        lane::<CommandMsg>(
+            &node,
+            &session,
+            args,
+            "command",
+            services::COMMAND,
+            reverse_publisher,
+        )?,
+        lane::<PlanMsg>(
+            &node,
+            &session,
+            args,
+            "plan",
+            services::PLAN,
+            reverse_publisher,
+        )?,
+        lane::<AuditRecord>(
+            &node,
+            &session,
+            args,
+            "audit",
+            services::AUDIT,
+            reverse_publisher,
+        )?,
+    ];
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("waitset: {e:?}"))?;
+    let guards = lanes
+        .iter()
+        .map(|l| {
+            waitset
+                .attach_notification(l.listener())
+                .map_err(|e| format!("waitset attach: {e:?}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    tracing::info!(vehicle = %args.vehicle_id, json_mirror = args.json_mirror, allow_remote = ?args.allow_remote, zid = %session.zid(), "bridge forwards cis/* to zenoh");
+    let mut failure = None;
+    let result = waitset.wait_and_process(|id| {
+        for (lane, guard) in lanes.iter().zip(&guards) {
+            if id.has_event_from(guard) {
+                if let Err(e) = lane.pump() {
+                    failure = Some(e);
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Some(message) = failure {
+        return Err(message);
+    }
+    let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
+    tracing::info!(?outcome, "bridge stops");
+    drop(guards);
+    drop(lanes);
+    session
+        .close()
+        .wait()
+        .map_err(|e| format!("zenoh close: {e}"))
 }

@@ -160,6 +160,7 @@ pub enum DecodeError {
 pub trait WireMessage: Serialize + for<'de> Deserialize<'de> {
     const TOPIC: &'static str;
     fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
     /// Checks beyond the encoding: finiteness and the like.
     fn check(&self) -> Result<(), DecodeError> {
         Ok(())
@@ -174,6 +175,9 @@ impl WireMessage for StateMsg {
     const TOPIC: &'static str = "state";
     fn header(&self) -> &Header {
         &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
     }
     fn check(&self) -> Result<(), DecodeError> {
         if !finite(&self.state) {
@@ -191,6 +195,9 @@ impl WireMessage for TubeMsg {
     fn header(&self) -> &Header {
         &self.header
     }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     // Tube geometry is validated by `DrivableTube::validate` where it is used.
 }
 
@@ -198,6 +205,9 @@ impl WireMessage for CommandMsg {
     const TOPIC: &'static str = "command";
     fn header(&self) -> &Header {
         &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
     }
     fn check(&self) -> Result<(), DecodeError> {
         if !finite(&self.steering_rates_rad_s) {
@@ -215,6 +225,9 @@ impl WireMessage for PlanMsg {
     fn header(&self) -> &Header {
         &self.header
     }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn check(&self) -> Result<(), DecodeError> {
         if !finite(self.controls_rad_s.iter().flatten()) || !finite(self.states.iter().flatten()) {
             return Err(DecodeError::NotFinite {
@@ -230,6 +243,9 @@ impl WireMessage for AuditRecord {
     const TOPIC: &'static str = "audit";
     fn header(&self) -> &Header {
         &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
     }
 }
 

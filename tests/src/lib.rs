@@ -2,6 +2,8 @@
 //! them in a namespace of their own (so tests can run in parallel), and
 //! collects what they wrote. No stand-ins: real iceoryx2, real IPOPT.
 
+pub mod netns;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;

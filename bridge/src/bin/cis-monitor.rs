@@ -1,0 +1,269 @@
+//! `cis-monitor`: a remote subscriber. Connects to a bridge over Zenoh and
+//! prints one line per planning cycle (state, planned peak slip, solve
+//! status, cycle latency), hop latencies from the attachments, and lost or
+//! reordered messages from the sequence numbers. `--json` for machines.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use cis_bridge::{attachment, check_vehicle_id, TOPICS};
+use cis_core::wire::{self, AuditRecord, PlanMsg, StateMsg};
+use clap::Parser;
+use serde_json::json;
+use zenoh::Wait;
+
+/// Watch a vehicle's planning cycles from another host.
+#[derive(Parser)]
+#[command(name = "cis-monitor", version)]
+struct Args {
+    /// Bridge endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Zenoh configuration (JSON5), e.g. deploy/zenoh/monitor.json5.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    #[arg(long, default_value = "veh1")]
+    vehicle_id: String,
+    /// One JSON object per line instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Stop after this many planning cycles (audit records).
+    #[arg(long)]
+    cycles: Option<u64>,
+    /// Stop when nothing arrived for this long (after the first sample), s.
+    #[arg(long, value_name = "S")]
+    idle_timeout: Option<f64>,
+}
+
+/// Sequence bookkeeping of one key.
+#[derive(Default, serde::Serialize)]
+struct KeyStats {
+    received: u64,
+    lost: u64,
+    reordered: u64,
+    rejected: u64,
+    #[serde(skip)]
+    last: Option<(u32, u64)>,
+    #[serde(skip)]
+    hops_us: Vec<f64>,
+}
+
+impl KeyStats {
+    fn record(&mut self, header: &wire::Header, now_ns: u64) {
+        self.received += 1;
+        self.hops_us
+            .push(now_ns.saturating_sub(header.stamp_ns) as f64 * 1e-3);
+        match self.last {
+            Some((id, last)) if id == header.publisher_id && header.sequence <= last => {
+                self.reordered += 1
+            }
+            Some((id, last)) if id == header.publisher_id => {
+                self.lost += header.sequence - last - 1;
+                self.last = Some((id, header.sequence));
+            }
+            _ => self.last = Some((header.publisher_id, header.sequence)),
+        }
+    }
+
+    fn percentile(&self, q: f64) -> Option<f64> {
+        let mut sorted = self.hops_us.clone();
+        sorted.sort_by(f64::total_cmp);
+        (!sorted.is_empty()).then(|| sorted[((sorted.len() - 1) as f64 * q).round() as usize])
+    }
+}
+
+fn main() -> ExitCode {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("cis-monitor: {message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn open(args: &Args) -> Result<zenoh::Session, String> {
+    let mut config = match &args.zenoh_config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
+        None => {
+            let mut c = zenoh::Config::default();
+            c.insert_json5("mode", "\"client\"")
+                .map_err(|e| e.to_string())?;
+            c.insert_json5("scouting/multicast/enabled", "false")
+                .map_err(|e| e.to_string())?;
+            c
+        }
+    };
+    if !args.connect.is_empty() {
+        let endpoints = serde_json::to_string(&args.connect).map_err(|e| e.to_string())?;
+        config
+            .insert_json5("connect/endpoints", &endpoints)
+            .map_err(|e| format!("connect endpoints: {e}"))?;
+    }
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| format!("cannot connect: {e}"))
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    check_vehicle_id(&args.vehicle_id)?;
+    let session = open(args)?;
+    // The postcard keys only (not the JSON mirror).
+    let subscriber = session
+        .declare_subscriber(format!("cis/{}/*", args.vehicle_id))
+        .wait()
+        .map_err(|e| format!("subscribe: {e}"))?;
+    let mut stats: BTreeMap<String, KeyStats> = TOPICS
+        .iter()
+        .map(|t| (t.to_string(), KeyStats::default()))
+        .collect();
+    let mut latest_state: Option<StateMsg> = None;
+    let mut latest_plan: Option<PlanMsg> = None;
+    let mut cycles = 0u64;
+    let mut last_sample = None::<Instant>;
+    loop {
+        if args.cycles.is_some_and(|n| cycles >= n) {
+            break;
+        }
+        let sample = match subscriber.recv_timeout(Duration::from_millis(200)) {
+            Ok(Some(sample)) => sample,
+            Ok(None) => {
+                if let (Some(limit), Some(last)) = (args.idle_timeout, last_sample) {
+                    if last.elapsed().as_secs_f64() > limit {
+                        break;
+                    }
+                }
+                continue;
+            }
+            Err(e) => return Err(format!("receive: {e}")),
+        };
+        last_sample = Some(Instant::now());
+        let now_ns = cis_transport::monotonic_ns();
+        let topic = sample
+            .key_expr()
+            .as_str()
+            .rsplit('/')
+            .next()
+            .unwrap_or_default()
+            .to_owned();
+        let Some(entry) = stats.get_mut(&topic) else {
+            continue;
+        };
+        let header = sample
+            .attachment()
+            .and_then(|a| attachment::decode(&a.to_bytes()));
+        let bytes = sample.payload().to_bytes();
+        let Some(header) = header else {
+            entry.rejected += 1;
+            continue;
+        };
+        entry.record(&header, now_ns);
+        let decoded = match topic.as_str() {
+            "state" => wire::decode::<StateMsg>(&bytes).map(|m| latest_state = Some(m)),
+            "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| latest_plan = Some(m)),
+            "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
+                cycles += 1;
+                print_cycle(
+                    args,
+                    &audit,
+                    latest_state.as_ref(),
+                    latest_plan.as_ref(),
+                    now_ns.saturating_sub(header.stamp_ns),
+                );
+            }),
+            "tube" => wire::decode::<wire::TubeMsg>(&bytes).map(|_| ()),
+            _ => wire::decode::<wire::CommandMsg>(&bytes).map(|_| ()),
+        };
+        if let Err(error) = decoded {
+            entry.rejected += 1;
+            tracing::warn!(%topic, %error, "undecodable sample");
+        }
+    }
+    print_summary(args, &stats, cycles);
+    session
+        .close()
+        .wait()
+        .map_err(|e| format!("zenoh close: {e}"))
+}
+
+fn print_cycle(
+    args: &Args,
+    audit: &AuditRecord,
+    state: Option<&StateMsg>,
+    plan: Option<&PlanMsg>,
+    hop_ns: u64,
+) {
+    let planned_peak = plan
+        .filter(|p| p.cycle == audit.cycle)
+        .map(|p| p.peak_slip_deg);
+    if args.json {
+        let line = json!({
+            "cycle": audit.cycle,
+            "kind": audit.kind,
+            "status": audit.solve_status,
+            "iterations": audit.iterations,
+            "planned_peak_slip_deg": planned_peak,
+            "cycle_ms": audit.cycle_ns as f64 * 1e-6,
+            "deadline_met": audit.deadline_met,
+            "audit_sequence": audit.header.sequence,
+            "audit_hop_us": hop_ns as f64 * 1e-3,
+            "state": state.map(|s| s.state.to_vec()),
+        });
+        println!("{line}");
+    } else {
+        let position = state
+            .map(|s| format!("x {:7.2} y {:6.2}", s.state[0], s.state[1]))
+            .unwrap_or_default();
+        let peak = planned_peak
+            .map(|p| format!("{p:.3} deg"))
+            .unwrap_or_else(|| "-".into());
+        println!(
+            "cycle {:3} {:<9} {:<22} it {:3}  peak {:>10}  cycle {:7.2} ms  {}  hop {:6.0} us",
+            audit.cycle,
+            format!("{:?}", audit.kind).to_lowercase(),
+            audit.solve_status,
+            audit.iterations,
+            peak,
+            audit.cycle_ns as f64 * 1e-6,
+            position,
+            hop_ns as f64 * 1e-3
+        );
+    }
+}
+
+fn print_summary(args: &Args, stats: &BTreeMap<String, KeyStats>, cycles: u64) {
+    if args.json {
+        let keys: serde_json::Map<String, serde_json::Value> = stats
+            .iter()
+            .map(|(k, s)| {
+                (k.clone(), json!({ "received": s.received, "lost": s.lost, "reordered": s.reordered, "rejected": s.rejected, "hop_us_p50": s.percentile(0.5), "hop_us_p99": s.percentile(0.99) }))
+            })
+            .collect();
+        println!(
+            "{}",
+            json!({ "summary": { "cycles": cycles, "keys": keys } })
+        );
+    } else {
+        println!("cis-monitor: {cycles} planning cycles");
+        for (key, s) in stats {
+            let hop = match (s.percentile(0.5), s.percentile(0.99)) {
+                (Some(p50), Some(p99)) => format!("hop p50 {p50:.0} us p99 {p99:.0} us"),
+                _ => "no samples".into(),
+            };
+            println!(
+                "  {key:<8} received {:5}  lost {:3}  reordered {:3}  rejected {:3}  {hop}",
+                s.received, s.lost, s.reordered, s.rejected
+            );
+        }
+    }
+}

@@ -1,0 +1,85 @@
+//! Remote -> local, for the topics the configuration allows. Each runs on
+//! its own thread: it blocks on the Zenoh subscriber, validates the bytes
+//! with the wire decoder, and republishes them on the local iceoryx2
+//! service under the bridge's own publisher id.
+
+use std::thread::JoinHandle;
+
+use cis_core::wire::{self, CommandMsg, StateMsg, TubeMsg, WireMessage};
+use cis_transport::{services, Sender};
+use zenoh::sample::Locality;
+use zenoh::Wait;
+
+pub struct ReverseLanes {
+    _threads: Vec<JoinHandle<()>>,
+}
+
+pub fn start(
+    session: &zenoh::Session,
+    vehicle_id: &str,
+    topics: &[String],
+    publisher_id: u32,
+) -> Result<ReverseLanes, String> {
+    let mut threads = Vec::new();
+    for topic in topics {
+        let subscriber = session
+            .declare_subscriber(cis_bridge::key(vehicle_id, topic))
+            // Not our own puts: only samples from other peers.
+            .allowed_origin(Locality::Remote)
+            .wait()
+            .map_err(|e| format!("zenoh subscriber for remote {topic}: {e}"))?;
+        let topic = topic.clone();
+        tracing::warn!(%topic, "remote peers may publish {topic} into this vehicle");
+        let thread = std::thread::Builder::new()
+            .name(format!("remote-{topic}"))
+            .spawn(move || {
+                let result = match topic.as_str() {
+                    "state" => forward::<StateMsg>(&subscriber, services::STATE, publisher_id),
+                    "tube" => forward::<TubeMsg>(&subscriber, services::TUBE, publisher_id),
+                    "command" => {
+                        forward::<CommandMsg>(&subscriber, services::COMMAND, publisher_id)
+                    }
+                    other => Err(format!("remote {other} is not supported")),
+                };
+                if let Err(e) = result {
+                    tracing::error!(%topic, "remote lane stopped: {e}");
+                }
+            })
+            .map_err(|e| format!("thread: {e}"))?;
+        threads.push(thread);
+    }
+    Ok(ReverseLanes { _threads: threads })
+}
+
+fn forward<M: WireMessage>(
+    subscriber: &zenoh::pubsub::Subscriber<
+        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
+    >,
+    service: &'static str,
+    publisher_id: u32,
+) -> Result<(), String> {
+    let node = cis_transport::create_node("bridge-remote").map_err(|e| e.to_string())?;
+    let mut sender: Sender<M> =
+        Sender::new(&node, service, publisher_id).map_err(|e| e.to_string())?;
+    let mut rejected = 0u64;
+    while let Ok(sample) = subscriber.recv() {
+        let bytes = sample.payload().to_bytes();
+        match wire::decode::<M>(&bytes) {
+            Ok(mut message) => {
+                // Republished under the bridge's id and sequence; the stamp
+                // stays the remote source's, so hop latencies stay honest.
+                let stamp_ns = message.header().stamp_ns;
+                *message.header_mut() = cis_core::wire::Header {
+                    stamp_ns,
+                    ..sender.next_header()
+                };
+                sender.send(&message).map_err(|e| e.to_string())?;
+            }
+            Err(error) => {
+                rejected += 1;
+                tracing::warn!(service, %error, rejected, "rejected a remote message");
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,115 @@
+//! Two "hosts" on one machine: network namespaces joined by a veth pair.
+//! Creating them needs root (CI runs as root); without it the tests fail
+//! with a message that says so, rather than pass silently.
+
+use std::process::Command;
+
+/// Network namespaces `a` and `b`, with `a` at `address_a` and `b` at
+/// `address_b` on a veth link. Removed when dropped.
+pub struct NamespacePair {
+    pub a: String,
+    pub b: String,
+    pub address_a: String,
+    pub address_b: String,
+    veth_a: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let output = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("cannot run ip (iproute2): {e}"))?;
+    if output.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {} failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&output.stderr).trim()
+        ))
+    }
+}
+
+impl NamespacePair {
+    /// Creates the pair; `tag` (a few characters) keeps parallel tests apart.
+    pub fn new(tag: &str, subnet: u8) -> Self {
+        Self::try_new(tag, subnet).unwrap_or_else(|e| {
+            panic!("cannot create the two-host network namespaces (run as root with iproute2 installed): {e}")
+        })
+    }
+
+    fn try_new(tag: &str, subnet: u8) -> Result<Self, String> {
+        let id = std::process::id() % 10_000;
+        let pair = Self {
+            a: format!("cis{tag}{id}a"),
+            b: format!("cis{tag}{id}b"),
+            address_a: format!("10.{subnet}.{}.1", id % 250),
+            address_b: format!("10.{subnet}.{}.2", id % 250),
+            veth_a: format!("v{tag}{id}a"),
+        };
+        let veth_b = format!("v{tag}{id}b");
+        ip(&["netns", "add", &pair.a])?;
+        ip(&["netns", "add", &pair.b])?;
+        ip(&[
+            "link",
+            "add",
+            &pair.veth_a,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            &veth_b,
+        ])?;
+        ip(&["link", "set", &pair.veth_a, "netns", &pair.a])?;
+        ip(&["link", "set", &veth_b, "netns", &pair.b])?;
+        ip(&[
+            "-n",
+            &pair.a,
+            "addr",
+            "add",
+            &format!("{}/24", pair.address_a),
+            "dev",
+            &pair.veth_a,
+        ])?;
+        ip(&[
+            "-n",
+            &pair.b,
+            "addr",
+            "add",
+            &format!("{}/24", pair.address_b),
+            "dev",
+            &veth_b,
+        ])?;
+        for (ns, dev) in [(&pair.a, pair.veth_a.as_str()), (&pair.b, veth_b.as_str())] {
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(pair)
+    }
+
+    /// A command run inside namespace `ns` (one of `a`, `b`).
+    pub fn command_in(&self, ns: &str, program: &std::path::Path) -> Command {
+        let mut command = Command::new("ip");
+        command.args(["netns", "exec", ns]).arg(program);
+        command
+    }
+
+    /// Takes the link down (`up = false`) or up, on host a's side.
+    pub fn set_link(&self, up: bool) -> Result<(), String> {
+        ip(&[
+            "-n",
+            &self.a,
+            "link",
+            "set",
+            &self.veth_a,
+            if up { "up" } else { "down" },
+        ])
+    }
+}
+
+impl Drop for NamespacePair {
+    fn drop(&mut self) {
+        let _ = ip(&["netns", "del", &self.a]);
+        let _ = ip(&["netns", "del", &self.b]);
+    }
+}
