@@ -97,7 +97,8 @@ fn open(args: &Args) -> Result<zenoh::Session, String> {
             .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
         None => {
             let mut c = zenoh::Config::default();
-            c.insert_json5("mode", "\"client\"")
+            // A peer keeps retrying its connect endpoints; a client gives up at once.
+            c.insert_json5("mode", "\"peer\"")
                 .map_err(|e| e.to_string())?;
             c.insert_json5("scouting/multicast/enabled", "false")
                 .map_err(|e| e.to_string())?;
@@ -214,6 +215,7 @@ fn print_cycle(
             "iterations": audit.iterations,
             "planned_peak_slip_deg": planned_peak,
             "cycle_ms": audit.cycle_ns as f64 * 1e-6,
+            "cycle_ns": audit.cycle_ns,
             "deadline_met": audit.deadline_met,
             "audit_sequence": audit.header.sequence,
             "audit_hop_us": hop_ns as f64 * 1e-3,

@@ -1,0 +1,112 @@
+//! Two hosts on one machine: the three processes and the bridge in network
+//! namespace A, `cis-monitor` in namespace B, connected over the veth
+//! addresses (never loopback across namespaces).
+
+use std::process::Stdio;
+
+use cis_tests::netns::NamespacePair;
+use cis_tests::{bin_dir, Processes};
+
+#[test]
+fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
+    let hosts = NamespacePair::new("m", 91);
+    let mut processes = Processes::new("twohosts");
+    let endpoint_a = format!("tcp/{}:7447", hosts.address_a);
+    let bin = bin_dir();
+    let in_a = |processes: &Processes, binary: &str| {
+        let mut command = hosts.command_in(&hosts.a, &bin.join(binary));
+        command
+            .env("CIS_IPC_NAMESPACE", &processes.namespace)
+            .env("RUST_LOG", "warn")
+            .current_dir(&processes.dir);
+        command
+    };
+    let mut bridge = in_a(&processes, "bridge");
+    bridge.args([
+        "--vehicle-id",
+        "veh7",
+        "--listen",
+        &endpoint_a,
+        "--json-mirror",
+    ]);
+    processes.spawn("bridge", bridge);
+
+    let monitor = hosts
+        .command_in(&hosts.b, &bin.join("cis-monitor"))
+        .args([
+            "--connect",
+            &endpoint_a,
+            "--vehicle-id",
+            "veh7",
+            "--json",
+            "--cycles",
+            "31",
+            "--idle-timeout",
+            "20",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start cis-monitor in namespace b");
+    // Let the monitor connect before the run starts (the run must not be missed).
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+
+    let perception = in_a(&processes, "perception-stub");
+    processes.spawn("perception", perception);
+    let mut planner = in_a(&processes, "planner");
+    planner.args(["--lockstep", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", planner);
+    let sim = in_a(&processes, "vehicle-sim")
+        .args(["--lockstep", "--run", "3", "--out", "trajectory.json"])
+        .output()
+        .expect("run vehicle-sim in namespace a");
+    assert_eq!(
+        sim.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&sim.stdout)
+    );
+
+    let monitor = monitor.wait_with_output().expect("monitor finished");
+    processes.stop();
+    let stdout = String::from_utf8_lossy(&monitor.stdout);
+    assert!(
+        monitor.status.success(),
+        "monitor: {}\n{}",
+        stdout,
+        String::from_utf8_lossy(&monitor.stderr)
+    );
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    let (summary, cycles) = lines.split_last().expect("output");
+    assert_eq!(cycles.len(), 31, "one line per planning cycle");
+
+    // In order, none lost, and equal to what the planner recorded locally.
+    let local: Vec<serde_json::Value> = processes
+        .read("audit.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(local.len(), 31);
+    for (i, (remote, here)) in cycles.iter().zip(&local).enumerate() {
+        assert_eq!(remote["cycle"], i as u64);
+        assert_eq!(remote["cycle"], here["cycle"]);
+        assert_eq!(remote["kind"], here["kind"]);
+        assert_eq!(remote["status"], here["status"]);
+        assert_eq!(remote["cycle_ns"], here["cycle_ns"]);
+        assert!(
+            remote["planned_peak_slip_deg"].as_f64().is_some(),
+            "cycle {i} has its plan"
+        );
+    }
+    for key in ["plan", "audit", "state"] {
+        let stats = &summary["summary"]["keys"][key];
+        assert_eq!(stats["lost"], 0, "{key}: {stats}");
+        assert_eq!(stats["reordered"], 0, "{key}: {stats}");
+        assert_eq!(stats["rejected"], 0, "{key}: {stats}");
+    }
+    assert_eq!(summary["summary"]["keys"]["plan"]["received"], 31);
+    assert_eq!(summary["summary"]["keys"]["audit"]["received"], 31);
+}
