@@ -110,3 +110,81 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     assert_eq!(summary["summary"]["keys"]["plan"]["received"], 31);
     assert_eq!(summary["summary"]["keys"]["audit"]["received"], 31);
 }
+
+#[test]
+fn json_mirror_decodes_with_a_generic_json_parser() {
+    let hosts = NamespacePair::new("j", 92);
+    let mut processes = Processes::new("jsonmirror");
+    let endpoint_a = format!("tcp/{}:7447", hosts.address_a);
+    let bin = bin_dir();
+    let in_a = |processes: &Processes, binary: &str| {
+        let mut command = hosts.command_in(&hosts.a, &bin.join(binary));
+        command
+            .env("CIS_IPC_NAMESPACE", &processes.namespace)
+            .env("RUST_LOG", "warn")
+            .current_dir(&processes.dir);
+        command
+    };
+    let mut bridge = in_a(&processes, "bridge");
+    bridge.args([
+        "--vehicle-id",
+        "veh8",
+        "--listen",
+        &endpoint_a,
+        "--json-mirror",
+    ]);
+    processes.spawn("bridge", bridge);
+    let monitor = hosts
+        .command_in(&hosts.b, &bin.join("cis-monitor"))
+        .args([
+            "--connect",
+            &endpoint_a,
+            "--vehicle-id",
+            "veh8",
+            "--raw-json-mirror",
+            "--idle-timeout",
+            "3",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start cis-monitor");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    processes.spawn("perception", in_a(&processes, "perception-stub"));
+    let mut planner = in_a(&processes, "planner");
+    planner.args(["--lockstep", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", planner);
+    let sim = in_a(&processes, "vehicle-sim")
+        .args(["--lockstep", "--run", "0.5", "--out", "t.json"])
+        .output()
+        .unwrap();
+    assert!(sim.status.code().is_some());
+    let output = monitor.wait_with_output().unwrap();
+    processes.stop();
+
+    let text = String::from_utf8_lossy(&output.stdout);
+    let mut seen = std::collections::BTreeSet::new();
+    for line in text.lines() {
+        let mut fields = line.splitn(3, '\t');
+        let (key, encoding, payload) = (
+            fields.next().unwrap(),
+            fields.next().unwrap(),
+            fields.next().unwrap(),
+        );
+        assert_eq!(encoding, "application/json", "{line}");
+        // serde_json::Value: a generic parser, none of the crate's types.
+        let value: serde_json::Value =
+            serde_json::from_str(payload).unwrap_or_else(|e| panic!("{key}: {e}: {payload}"));
+        let topic = key.rsplit('/').next().unwrap().to_owned();
+        assert!(value["header"]["sequence"].is_u64(), "{key}: {value}");
+        match topic.as_str() {
+            "state" => assert_eq!(value["state"].as_array().unwrap().len(), 8),
+            "plan" => assert_eq!(value["states"].as_array().unwrap().len(), 301),
+            "audit" => assert!(value["cycle_ns"].is_u64()),
+            "tube" => assert!(value["tube"]["left"].as_array().unwrap().len() > 10),
+            "command" => assert_eq!(value["steering_rates_rad_s"].as_array().unwrap().len(), 2),
+            other => panic!("unexpected key {other}"),
+        }
+        seen.insert(topic);
+    }
+    assert_eq!(seen.len(), 5, "every topic mirrored: {seen:?}");
+}

@@ -32,6 +32,13 @@ struct Args {
     /// Stop after this many planning cycles (audit records).
     #[arg(long)]
     cycles: Option<u64>,
+    /// Print the raw samples of the JSON mirror (`cis/<id>/json/*`), one per
+    /// line as `<key> TAB <encoding> TAB <payload>`, instead of the cycle lines.
+    #[arg(long)]
+    raw_json_mirror: bool,
+    /// With --raw-json-mirror: stop after this many samples.
+    #[arg(long)]
+    samples: Option<u64>,
     /// Stop when nothing arrived for this long (after the first sample), s.
     #[arg(long, value_name = "S")]
     idle_timeout: Option<f64>,
@@ -119,6 +126,9 @@ fn open(args: &Args) -> Result<zenoh::Session, String> {
 fn run(args: &Args) -> Result<(), String> {
     check_vehicle_id(&args.vehicle_id)?;
     let session = open(args)?;
+    if args.raw_json_mirror {
+        return raw_json_mirror(args, session);
+    }
     // The postcard keys only (not the JSON mirror).
     let subscriber = session
         .declare_subscriber(format!("cis/{}/*", args.vehicle_id))
@@ -191,6 +201,43 @@ fn run(args: &Args) -> Result<(), String> {
         }
     }
     print_summary(args, &stats, cycles);
+    session
+        .close()
+        .wait()
+        .map_err(|e| format!("zenoh close: {e}"))
+}
+
+/// Prints the JSON mirror's samples as they are: no decoding of ours.
+fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), String> {
+    let subscriber = session
+        .declare_subscriber(format!("cis/{}/json/*", args.vehicle_id))
+        .wait()
+        .map_err(|e| format!("subscribe: {e}"))?;
+    let mut count = 0u64;
+    let mut last_sample = None::<Instant>;
+    while args.samples.is_none_or(|n| count < n) {
+        match subscriber.recv_timeout(Duration::from_millis(200)) {
+            Ok(Some(sample)) => {
+                last_sample = Some(Instant::now());
+                count += 1;
+                let payload = sample.payload().to_bytes();
+                println!(
+                    "{}\t{}\t{}",
+                    sample.key_expr(),
+                    sample.encoding(),
+                    String::from_utf8_lossy(&payload)
+                );
+            }
+            Ok(None) => {
+                if let (Some(limit), Some(last)) = (args.idle_timeout, last_sample) {
+                    if last.elapsed().as_secs_f64() > limit {
+                        break;
+                    }
+                }
+            }
+            Err(e) => return Err(format!("receive: {e}")),
+        }
+    }
     session
         .close()
         .wait()
