@@ -11,7 +11,7 @@ pub struct NamespacePair {
     pub b: String,
     pub address_a: String,
     pub address_b: String,
-    veth_a: String,
+    pub veth_a: String,
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {

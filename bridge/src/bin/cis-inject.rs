@@ -1,0 +1,85 @@
+//! `cis-inject`: a fault-injection tool. From a remote host, puts a
+//! well-formed steering command on `cis/<id>/command`, as an attacker or a
+//! misconfigured peer would, so tests can prove the vehicle never sees it.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use cis_bridge::{attachment, key, postcard_encoding};
+use cis_core::wire::{self, CommandKind, CommandMsg, Header, WIRE_VERSION};
+use clap::Parser;
+use zenoh::Wait;
+
+/// Put crafted steering commands on a vehicle's command key.
+#[derive(Parser)]
+#[command(name = "cis-inject", version)]
+struct Args {
+    /// Bridge endpoint to connect to, e.g. tcp/10.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: String,
+    #[arg(long, default_value = "veh1")]
+    vehicle_id: String,
+    /// How many commands, one every 100 ms.
+    #[arg(long, default_value_t = 20)]
+    count: u64,
+    /// Publisher id the commands carry (so a receiver can recognise them).
+    #[arg(long, default_value_t = 0xBAD)]
+    publisher_id: u32,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let mut config = zenoh::Config::default();
+    let settings = [
+        ("mode", "\"peer\"".to_owned()),
+        ("scouting/multicast/enabled", "false".to_owned()),
+        ("connect/endpoints", format!("[\"{}\"]", args.connect)),
+    ];
+    for (path, value) in settings {
+        if let Err(e) = config.insert_json5(path, &value) {
+            eprintln!("cis-inject: config {path}: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    let session = match zenoh::open(config).wait() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("cis-inject: cannot connect: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let mut refused = 0;
+    for sequence in 0..args.count {
+        let header = Header {
+            version: WIRE_VERSION,
+            sequence,
+            publisher_id: args.publisher_id,
+            stamp_ns: cis_transport::monotonic_ns(),
+        };
+        let command = CommandMsg {
+            header,
+            source_state_sequence: 0,
+            source_state_stamp_ns: 0,
+            cycle: sequence,
+            kind: CommandKind::Plan,
+            steering_rates_rad_s: [0.5, 0.0],
+            brake_request: false,
+        };
+        let result = session
+            .put(key(&args.vehicle_id, "command"), wire::encode(&command))
+            .encoding(postcard_encoding("command"))
+            .attachment(attachment::encode(&header))
+            .wait();
+        if result.is_err() {
+            refused += 1;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    println!(
+        "cis-inject: {} commands put, {refused} refused locally",
+        args.count
+    );
+    let _ = session.close().wait();
+    ExitCode::SUCCESS
+}
