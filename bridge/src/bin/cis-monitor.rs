@@ -39,6 +39,9 @@ struct Args {
     /// With --raw-json-mirror: stop after this many samples.
     #[arg(long)]
     samples: Option<u64>,
+    /// Give up (exit 3) if nothing at all arrived within this long, s.
+    #[arg(long, value_name = "S")]
+    give_up_after: Option<f64>,
     /// Stop when nothing arrived for this long (after the first sample), s.
     #[arg(long, value_name = "S")]
     idle_timeout: Option<f64>,
@@ -81,6 +84,9 @@ impl KeyStats {
     }
 }
 
+const NOTHING_RECEIVED: &str =
+    "nothing received (is the endpoint right, and are the certificates accepted?)";
+
 fn main() -> ExitCode {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
@@ -93,7 +99,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("cis-monitor: {message}");
-            ExitCode::from(2)
+            ExitCode::from(if message == NOTHING_RECEIVED { 3 } else { 2 })
         }
     }
 }
@@ -142,6 +148,7 @@ fn run(args: &Args) -> Result<(), String> {
     let mut latest_plan: Option<PlanMsg> = None;
     let mut cycles = 0u64;
     let mut last_sample = None::<Instant>;
+    let started = Instant::now();
     loop {
         if args.cycles.is_some_and(|n| cycles >= n) {
             break;
@@ -152,6 +159,11 @@ fn run(args: &Args) -> Result<(), String> {
                 if let (Some(limit), Some(last)) = (args.idle_timeout, last_sample) {
                     if last.elapsed().as_secs_f64() > limit {
                         break;
+                    }
+                }
+                if let Some(limit) = args.give_up_after {
+                    if last_sample.is_none() && started.elapsed().as_secs_f64() > limit {
+                        return Err(NOTHING_RECEIVED.into());
                     }
                 }
                 continue;
