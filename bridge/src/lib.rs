@@ -8,6 +8,7 @@
 //! (`application/json`) for clients in other languages.
 
 pub mod attachment;
+pub mod record;
 
 use cis_core::wire::WIRE_VERSION;
 use zenoh::bytes::Encoding;

@@ -44,6 +44,8 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
             "--idle-timeout",
             "20",
         ])
+        .arg("--record")
+        .arg(processes.dir.join("run.mcap"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -109,6 +111,31 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     }
     assert_eq!(summary["summary"]["keys"]["plan"]["received"], 31);
     assert_eq!(summary["summary"]["keys"]["audit"]["received"], 31);
+
+    // The MCAP recording: a channel per topic plus the derived slips, JSON
+    // messages that parse, one plan and one audit per cycle.
+    let bytes = std::fs::read(processes.dir.join("run.mcap")).expect("the monitor wrote run.mcap");
+    let mut per_channel = std::collections::BTreeMap::<String, usize>::new();
+    for message in mcap::MessageStream::new(&bytes).expect("a valid MCAP file") {
+        let message = message.expect("a valid MCAP message");
+        assert_eq!(message.channel.message_encoding, "json");
+        let value: serde_json::Value = serde_json::from_slice(&message.data).expect("JSON message");
+        if message.channel.topic.ends_with("/slip") {
+            assert!(
+                value["alpha_f_deg"].is_f64() && value["x_m"].is_f64(),
+                "{value}"
+            );
+        }
+        *per_channel
+            .entry(message.channel.topic.clone())
+            .or_default() += 1;
+    }
+    assert_eq!(per_channel["/cis/veh7/plan"], 31, "{per_channel:?}");
+    assert_eq!(per_channel["/cis/veh7/audit"], 31, "{per_channel:?}");
+    assert_eq!(
+        per_channel["/cis/veh7/slip"], per_channel["/cis/veh7/state"],
+        "{per_channel:?}"
+    );
 }
 
 #[test]

@@ -39,6 +39,9 @@ struct Args {
     /// With --raw-json-mirror: stop after this many samples.
     #[arg(long)]
     samples: Option<u64>,
+    /// Record every received message to this MCAP file (opens in Foxglove).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
     /// Give up (exit 3) if nothing at all arrived within this long, s.
     #[arg(long, value_name = "S")]
     give_up_after: Option<f64>,
@@ -149,6 +152,11 @@ fn run(args: &Args) -> Result<(), String> {
     let mut cycles = 0u64;
     let mut last_sample = None::<Instant>;
     let started = Instant::now();
+    let mut recorder = args
+        .record
+        .as_deref()
+        .map(|p| cis_bridge::record::Recorder::create(p, &args.vehicle_id))
+        .transpose()?;
     loop {
         if args.cycles.is_some_and(|n| cycles >= n) {
             break;
@@ -191,9 +199,13 @@ fn run(args: &Args) -> Result<(), String> {
             continue;
         };
         entry.record(&header, now_ns);
+        let mut to_record: Option<serde_json::Value> = None;
         let decoded = match topic.as_str() {
             "state" => wire::decode::<StateMsg>(&bytes).map(|m| latest_state = Some(m)),
-            "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| latest_plan = Some(m)),
+            "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
+                to_record = serde_json::to_value(&m).ok();
+                latest_plan = Some(m);
+            }),
             "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
                 cycles += 1;
                 print_cycle(
@@ -203,16 +215,29 @@ fn run(args: &Args) -> Result<(), String> {
                     latest_plan.as_ref(),
                     now_ns.saturating_sub(header.stamp_ns),
                 );
+                to_record = serde_json::to_value(&audit).ok();
             }),
-            "tube" => wire::decode::<wire::TubeMsg>(&bytes).map(|_| ()),
-            _ => wire::decode::<wire::CommandMsg>(&bytes).map(|_| ()),
+            "tube" => wire::decode::<wire::TubeMsg>(&bytes)
+                .map(|m| to_record = serde_json::to_value(&m).ok()),
+            _ => wire::decode::<wire::CommandMsg>(&bytes)
+                .map(|m| to_record = serde_json::to_value(&m).ok()),
         };
+        if let (Some(recorder), Ok(())) = (recorder.as_mut(), &decoded) {
+            match (topic.as_str(), &latest_state, to_record) {
+                ("state", Some(state), _) => recorder.record_state(state, now_ns)?,
+                (_, _, Some(value)) => recorder.record(&topic, &value, header.stamp_ns, now_ns)?,
+                _ => {}
+            }
+        }
         if let Err(error) = decoded {
             entry.rejected += 1;
             tracing::warn!(%topic, %error, "undecodable sample");
         }
     }
     print_summary(args, &stats, cycles);
+    if let Some(recorder) = recorder {
+        recorder.finish()?;
+    }
     session
         .close()
         .wait()

@@ -1,0 +1,111 @@
+//! MCAP recording of what a remote subscriber receives: one channel per
+//! topic with JSON messages (the wire types' serde fields) and a JSON schema,
+//! plus a derived `slip` channel (position and front/rear slip angles from
+//! each state) so that Foxglove can plot the trajectory and the slips.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use cis_core::model::slip_angles_rad;
+use cis_core::wire::StateMsg;
+use cis_core::VehicleParams;
+use serde_json::json;
+
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: BTreeMap<String, u16>,
+    sequence: u32,
+    vehicle_id: String,
+}
+
+fn schema(title: &str) -> Vec<u8> {
+    json!({ "$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object" }).to_string().into_bytes()
+}
+
+impl Recorder {
+    pub fn create(path: &Path, vehicle_id: &str) -> Result<Self, String> {
+        let file =
+            File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let options = mcap::WriteOptions::new().compression(None).profile("");
+        let writer = options
+            .create(BufWriter::new(file))
+            .map_err(|e| format!("mcap {}: {e}", path.display()))?;
+        Ok(Self {
+            writer,
+            channels: BTreeMap::new(),
+            sequence: 0,
+            vehicle_id: vehicle_id.to_owned(),
+        })
+    }
+
+    fn channel(&mut self, topic: &str) -> Result<u16, String> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let schema_id = self
+            .writer
+            .add_schema(
+                &format!("cis.{topic}"),
+                "jsonschema",
+                &schema(&format!("cis.{topic}")),
+            )
+            .map_err(|e| format!("mcap schema: {e}"))?;
+        let id = self
+            .writer
+            .add_channel(
+                schema_id,
+                &format!("/cis/{}/{topic}", self.vehicle_id),
+                "json",
+                &BTreeMap::new(),
+            )
+            .map_err(|e| format!("mcap channel: {e}"))?;
+        self.channels.insert(topic.to_owned(), id);
+        Ok(id)
+    }
+
+    /// Records one message; `published_ns` is the source stamp, `received_ns` now.
+    pub fn record(
+        &mut self,
+        topic: &str,
+        message: &serde_json::Value,
+        published_ns: u64,
+        received_ns: u64,
+    ) -> Result<(), String> {
+        let channel_id = self.channel(topic)?;
+        self.sequence += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: received_ns,
+            publish_time: published_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, message.to_string().as_bytes())
+            .map_err(|e| format!("mcap write: {e}"))
+    }
+
+    /// Records a state and its derived slip angles.
+    pub fn record_state(&mut self, state: &StateMsg, received_ns: u64) -> Result<(), String> {
+        let value = serde_json::to_value(state).map_err(|e| e.to_string())?;
+        self.record("state", &value, state.header.stamp_ns, received_ns)?;
+        let [alpha_f, alpha_r] = slip_angles_rad(&VehicleParams::default(), &state.state);
+        let slip = json!({
+            "t_s": state.sim_time_ns as f64 * 1e-9,
+            "x_m": state.state[0],
+            "y_m": state.state[1],
+            "alpha_f_deg": alpha_f.to_degrees(),
+            "alpha_r_deg": alpha_r.to_degrees(),
+            "delta_f_deg": state.state[6].to_degrees(),
+        });
+        self.record("slip", &slip, state.header.stamp_ns, received_ns)
+    }
+
+    pub fn finish(mut self) -> Result<(), String> {
+        self.writer
+            .finish()
+            .map(|_| ())
+            .map_err(|e| format!("mcap finish: {e}"))
+    }
+}
