@@ -27,6 +27,8 @@ pub fn bin_dir() -> PathBuf {
                     "vehicle-sim",
                     "-p",
                     "cis-planner",
+                    "-p",
+                    "bridge",
                     "--bins",
                 ])
                 .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))

@@ -218,9 +218,9 @@ fn run(args: &Args) -> Result<(), String> {
                 to_record = serde_json::to_value(&audit).ok();
             }),
             "tube" => wire::decode::<wire::TubeMsg>(&bytes)
-                .map(|m| to_record = serde_json::to_value(&m).ok()),
+                .map(|m| to_record = serde_json::to_value(m).ok()),
             _ => wire::decode::<wire::CommandMsg>(&bytes)
-                .map(|m| to_record = serde_json::to_value(&m).ok()),
+                .map(|m| to_record = serde_json::to_value(m).ok()),
         };
         if let (Some(recorder), Ok(())) = (recorder.as_mut(), &decoded) {
             match (topic.as_str(), &latest_state, to_record) {
