@@ -14,8 +14,15 @@ use cis_core::wire::{CommandKind, PlanMsg, StateMsg};
 use cis_transport::{services, Sender};
 
 fn ip(args: &[&str]) {
-    let status = Command::new("ip").args(args).status().expect("ip (iproute2)");
-    assert!(status.success(), "ip {} failed (root needed)", args.join(" "));
+    let status = Command::new("ip")
+        .args(args)
+        .status()
+        .expect("ip (iproute2)");
+    assert!(
+        status.success(),
+        "ip {} failed (root needed)",
+        args.join(" ")
+    );
 }
 
 fn cpu_ticks(pid: u32) -> u64 {
@@ -26,8 +33,14 @@ fn cpu_ticks(pid: u32) -> u64 {
             if let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) {
                 let after = &stat[stat.rfind(')').unwrap_or(0) + 2..];
                 let fields: Vec<&str> = after.split_whitespace().collect();
-                total += fields.get(11).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
-                total += fields.get(12).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+                total += fields
+                    .get(11)
+                    .and_then(|v| v.parse::<u64>().ok())
+                    .unwrap_or(0);
+                total += fields
+                    .get(12)
+                    .and_then(|v| v.parse::<u64>().ok())
+                    .unwrap_or(0);
             }
         }
     }
@@ -53,13 +66,34 @@ fn main() {
     std::env::set_var(services::NAMESPACE_ENV, &namespace);
 
     let mut bridge = Command::new("ip")
-        .args(["netns", "exec", &a, env!("CARGO_BIN_EXE_bridge"), "--vehicle-id", "bench", "--listen", "tcp/10.98.0.1:7447"])
+        .args([
+            "netns",
+            "exec",
+            &a,
+            env!("CARGO_BIN_EXE_bridge"),
+            "--vehicle-id",
+            "bench",
+            "--listen",
+            "tcp/10.98.0.1:7447",
+        ])
         .env("RUST_LOG", "warn")
         .stderr(Stdio::null())
         .spawn()
         .expect("bridge");
     let monitor = Command::new("ip")
-        .args(["netns", "exec", &b, env!("CARGO_BIN_EXE_cis-monitor"), "--connect", "tcp/10.98.0.1:7447", "--vehicle-id", "bench", "--json", "--idle-timeout", "3"])
+        .args([
+            "netns",
+            "exec",
+            &b,
+            env!("CARGO_BIN_EXE_cis-monitor"),
+            "--connect",
+            "tcp/10.98.0.1:7447",
+            "--vehicle-id",
+            "bench",
+            "--json",
+            "--idle-timeout",
+            "3",
+        ])
         .env("RUST_LOG", "error")
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -68,7 +102,8 @@ fn main() {
     std::thread::sleep(Duration::from_millis(2000));
 
     let node = cis_transport::create_node("bridge-bench").expect("node");
-    let mut states: Sender<StateMsg> = Sender::new(&node, services::STATE, 1).expect("state sender");
+    let mut states: Sender<StateMsg> =
+        Sender::new(&node, services::STATE, 1).expect("state sender");
     let mut plans: Sender<PlanMsg> = Sender::new(&node, services::PLAN, 2).expect("plan sender");
     // The bridge's pid inside `ip netns exec` is the exec'd process itself.
     let bridge_pid = bridge.id();
@@ -112,21 +147,33 @@ fn main() {
     let elapsed = started.elapsed().as_secs_f64();
     let ticks = cpu_ticks(bridge_pid).saturating_sub(ticks_before);
     let output = monitor.wait_with_output().expect("monitor output");
-    let _ = Command::new("kill").args(["-TERM", &bridge_pid.to_string()]).status();
+    let _ = Command::new("kill")
+        .args(["-TERM", &bridge_pid.to_string()])
+        .status();
     let _ = bridge.wait();
     ip(&["netns", "del", &a]);
     ip(&["netns", "del", &b]);
 
     let text = String::from_utf8_lossy(&output.stdout);
-    let summary: serde_json::Value = text.lines().last().and_then(|l| serde_json::from_str(l).ok()).expect("monitor summary");
+    let summary: serde_json::Value = text
+        .lines()
+        .last()
+        .and_then(|l| serde_json::from_str(l).ok())
+        .expect("monitor summary");
     let ticks_per_s = 100.0; // USER_HZ
     println!("bridge hop over veth (iceoryx2 take -> zenoh put -> remote receive), {seconds} s at 100 Hz state + 10 Hz plan:");
     for key in ["state", "plan"] {
         let k = &summary["summary"]["keys"][key];
         println!(
             "  {key:<6} received {:5}  lost {}  p50 {:>7.1} us  p99 {:>7.1} us",
-            k["received"], k["lost"], k["hop_us_p50"].as_f64().unwrap_or(f64::NAN), k["hop_us_p99"].as_f64().unwrap_or(f64::NAN)
+            k["received"],
+            k["lost"],
+            k["hop_us_p50"].as_f64().unwrap_or(f64::NAN),
+            k["hop_us_p99"].as_f64().unwrap_or(f64::NAN)
         );
     }
-    println!("  bridge CPU: {:.2}% of one core", 100.0 * ticks as f64 / ticks_per_s / elapsed);
+    println!(
+        "  bridge CPU: {:.2}% of one core",
+        100.0 * ticks as f64 / ticks_per_s / elapsed
+    );
 }
