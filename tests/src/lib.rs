@@ -8,6 +8,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 
+/// Tests that talk to the processes themselves select the iceoryx2
+/// namespace through the process-wide `CIS_IPC_NAMESPACE`; they hold this
+/// lock while they do, so that tests in one binary do not swap it under
+/// each other.
+pub fn namespace_lock(namespace: &str) -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let guard = LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    std::env::set_var(cis_transport::services::NAMESPACE_ENV, namespace);
+    guard
+}
+
 /// Directory of the release binaries (beside this test's executable).
 pub fn bin_dir() -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
@@ -15,22 +26,9 @@ pub fn bin_dir() -> PathBuf {
         .get_or_init(|| {
             // `cargo test` builds only this package's targets; build the processes.
             let status = Command::new(env!("CARGO"))
-                .args([
-                    "build",
-                    "--release",
-                    "--quiet",
-                    "-p",
-                    "perception-stub",
-                    "-p",
-                    "planner-node",
-                    "-p",
-                    "vehicle-sim",
-                    "-p",
-                    "cis-planner",
-                    "-p",
-                    "bridge",
-                    "--bins",
-                ])
+                // The whole workspace, as `cargo test --workspace` resolves its
+                // features, so the binaries reuse that build's artifacts.
+                .args(["build", "--release", "--quiet", "--workspace", "--bins"])
                 .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
                 .status()
                 .expect("run cargo build");

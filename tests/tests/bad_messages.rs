@@ -36,7 +36,7 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
     let mut command = processes.command("planner");
     command.args(["--lockstep", "--audit", "audit.jsonl"]);
     processes.spawn("planner", command);
-    std::env::set_var(services::NAMESPACE_ENV, &processes.namespace);
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
 
     let node = cis_transport::create_node("bad-bytes-test").unwrap();
     let mut states: Sender<StateMsg> = Sender::new(&node, services::STATE, 77).unwrap();
@@ -88,4 +88,53 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
         "the version mismatch is named in the log:\n{log}"
     );
     processes.stop();
+}
+
+#[test]
+fn a_stale_state_gives_the_flagged_fallback() {
+    let mut processes = Processes::new("stalestate");
+    let mut command = processes.command("planner");
+    // Real-time planner (no lockstep): the state-age bound applies.
+    command.args(["--max-state-age", "250", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", command);
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
+    let node = cis_transport::create_node("stale-state-test").unwrap();
+    let mut states: Sender<StateMsg> = Sender::new(&node, services::STATE, 81).unwrap();
+    let mut tubes: Sender<TubeMsg> = Sender::new(&node, services::TUBE, 82).unwrap();
+    let commands: Receiver<CommandMsg> = Receiver::new(&node, services::COMMAND).unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+
+    let scenario = generate(&RoadSpec::default(), &VehicleParams::default()).unwrap();
+    tubes
+        .send(&TubeMsg {
+            header: tubes.next_header(),
+            tube: scenario.tube,
+            obstacle_present: true,
+            cycle: 0,
+        })
+        .unwrap();
+    let mut header = states.next_header();
+    header.stamp_ns -= 1_000_000_000; // taken a second ago
+    let state = StateMsg {
+        header,
+        sim_time_ns: 0,
+        state: scenario.initial_state,
+        cycle_start: true,
+        cycle: 0,
+        applied_command: None,
+        command_stale: false,
+        clamped_commands: 0,
+        command_latency_ns: None,
+    };
+    states.send(&state).unwrap();
+    let answer = wait_for(&commands, Duration::from_secs(10)).expect("an answer");
+    assert_eq!(answer.kind, CommandKind::Fallback);
+    assert!(answer.brake_request);
+    assert_eq!(answer.steering_rates_rad_s, [0.0, 0.0]);
+    processes.stop();
+    let log = processes.read("planner.log");
+    assert!(
+        log.contains("stale or missing input") && log.contains("ms old"),
+        "the reason is logged:\n{log}"
+    );
 }

@@ -13,7 +13,7 @@ use cis_transport::{services, Receiver};
 fn injected_commands_seen(acl: bool, tag: &str, subnet: u8) -> usize {
     let hosts = NamespacePair::new(tag, subnet);
     let mut processes = Processes::new(&format!("inject{tag}"));
-    std::env::set_var(services::NAMESPACE_ENV, &processes.namespace);
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
     let node = cis_transport::create_node("injection-test").unwrap();
     let commands: Receiver<CommandMsg> = Receiver::new(&node, services::COMMAND).unwrap();
 
