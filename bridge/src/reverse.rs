@@ -62,17 +62,25 @@ fn forward<M: WireMessage>(
     let mut sender: Sender<M> =
         Sender::new(&node, service, publisher_id).map_err(|e| e.to_string())?;
     let mut rejected = 0u64;
+    let mut gate = cis_core::wire::SequenceGate::default();
     while let Ok(sample) = subscriber.recv() {
         let bytes = sample.payload().to_bytes();
         match wire::decode::<M>(&bytes) {
             Ok(mut message) => {
-                // Republished under the bridge's id and sequence; the stamp
-                // stays the remote source's, so hop latencies stay honest.
-                let stamp_ns = message.header().stamp_ns;
-                *message.header_mut() = cis_core::wire::Header {
-                    stamp_ns,
-                    ..sender.next_header()
-                };
+                // Remote repeats and reversals stop here, per remote publisher.
+                if !gate.accept(message.header()) {
+                    rejected += 1;
+                    tracing::warn!(
+                        service,
+                        rejected,
+                        "dropped a repeated or backwards remote message"
+                    );
+                    continue;
+                }
+                // Republished under the bridge's id, sequence and clock: the
+                // remote host's CLOCK_MONOTONIC means nothing here, and the
+                // local staleness checks need a local stamp.
+                *message.header_mut() = sender.next_header();
                 sender.send(&message).map_err(|e| e.to_string())?;
             }
             Err(error) => {

@@ -208,10 +208,23 @@ impl RoadSpec {
     }
 }
 
+/// A lane must leave room for the CG after squeezing both edges.
+fn check_room(spec: &RoadSpec, squeeze_m: f64) -> Result<(), RoadError> {
+    if spec.lane_width_m <= 2.0 * squeeze_m {
+        return Err(RoadError::BadParameter {
+            name: "lane_width_m",
+            value: spec.lane_width_m,
+            why: "must exceed the car's width plus twice the margin (no room left for the CG)",
+        });
+    }
+    Ok(())
+}
+
 /// Builds the scenario: tube, initial state, lane lines and obstacle.
 pub fn generate(spec: &RoadSpec, params: &VehicleParams) -> Result<Scenario, RoadError> {
     spec.check()?;
     let squeeze = params.width_m / 2.0 + spec.margin_m;
+    check_room(spec, squeeze)?;
     let half = spec.lane_width_m / 2.0;
     let target = spec.target_offset_m();
     // Lateral edges of the squeezed drivable space (+ left), before and after the obstacle.
@@ -282,6 +295,7 @@ pub fn generate(spec: &RoadSpec, params: &VehicleParams) -> Result<Scenario, Roa
 pub fn plain_road(spec: &RoadSpec) -> Result<DrivableTube, RoadError> {
     spec.check()?;
     let squeeze = VehicleParams::default().width_m / 2.0 + spec.margin_m;
+    check_room(spec, squeeze)?;
     let half = spec.lane_width_m / 2.0;
     let target = spec.target_offset_m();
     let (right_edge, left_edge) = (

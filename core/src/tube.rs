@@ -247,6 +247,9 @@ impl DrivableTube {
     /// previous point's), which makes a sweep along a trajectory linear.
     pub fn station(&self, p: Point, hint: usize) -> Station {
         let n = self.quadrangles();
+        if n == 0 {
+            return Station::Before;
+        }
         let mut k = hint.min(n - 1);
         while !self.has_passed(k, p) {
             if k == 0 {
@@ -287,7 +290,14 @@ impl DrivableTube {
                         let (a, b) = (c[i], c[(i + 1) % 4]);
                         -cross(unit(sub(b, a)), sub(p, a))
                     })
-                    .fold(f64::NEG_INFINITY, f64::max)
+                    // NaN (a bad corner or point) counts as outside.
+                    .fold(f64::NEG_INFINITY, |worst, d| {
+                        if d.is_nan() {
+                            f64::INFINITY
+                        } else {
+                            worst.max(d)
+                        }
+                    })
             })
             .fold(f64::INFINITY, f64::min)
     }

@@ -294,31 +294,39 @@ pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     Ok(message)
 }
 
-/// Tracks one publisher's sequence numbers: accepts only increasing ones
-/// and counts the rest.
+/// Tracks the sequence numbers of every publisher of a topic: accepts only
+/// increasing ones per publisher and counts the rest. Sequence 0 starts a
+/// new stream (a publisher restarted with the same id).
 #[derive(Debug, Clone, Default)]
 pub struct SequenceGate {
-    last: Option<(u32, u64)>,
+    last: std::collections::BTreeMap<u32, u64>,
     pub dropped: u64,
     pub gaps: u64,
 }
 
+/// Publishers remembered per topic; beyond this the oldest entry goes.
+const MAX_TRACKED_PUBLISHERS: usize = 64;
+
 impl SequenceGate {
-    /// True if the message should be used. A new publisher id (a restarted
-    /// process) starts a new sequence.
+    /// True if the message should be used.
     pub fn accept(&mut self, header: &Header) -> bool {
-        match self.last {
-            Some((id, last)) if id == header.publisher_id && header.sequence <= last => {
-                self.dropped += 1;
+        match self.last.get(&header.publisher_id).copied() {
+            Some(last) if header.sequence != 0 && header.sequence <= last => {
+                self.dropped = self.dropped.saturating_add(1);
                 false
             }
-            Some((id, last)) if id == header.publisher_id => {
-                self.gaps += header.sequence - last - 1;
-                self.last = Some((id, header.sequence));
+            Some(last) if header.sequence != 0 => {
+                self.gaps = self.gaps.saturating_add(header.sequence - last - 1);
+                self.last.insert(header.publisher_id, header.sequence);
                 true
             }
             _ => {
-                self.last = Some((header.publisher_id, header.sequence));
+                if self.last.len() >= MAX_TRACKED_PUBLISHERS {
+                    if let Some(&oldest) = self.last.keys().next() {
+                        self.last.remove(&oldest);
+                    }
+                }
+                self.last.insert(header.publisher_id, header.sequence);
                 true
             }
         }
@@ -455,14 +463,23 @@ mod tests {
     fn sequence_gate_drops_repeats_and_reversals() {
         let mut gate = SequenceGate::default();
         assert!(gate.accept(&header(1)));
-        assert!(!gate.accept(&header(1)));
-        assert!(!gate.accept(&header(0)));
+        assert!(!gate.accept(&header(1)), "repeat");
         assert!(gate.accept(&header(4)));
+        assert!(!gate.accept(&header(3)), "backwards");
         assert_eq!((gate.dropped, gate.gaps), (2, 2));
-        let restarted = Header {
+        // Another publisher has its own sequence.
+        let other = Header {
             publisher_id: 8,
-            ..header(0)
+            ..header(2)
         };
-        assert!(gate.accept(&restarted));
+        assert!(gate.accept(&other));
+        assert!(gate.accept(&header(5)));
+        // Sequence 0 is a restart, so a forged maximum cannot lock a publisher out.
+        assert!(gate.accept(&Header {
+            sequence: u64::MAX,
+            ..header(0)
+        }));
+        assert!(gate.accept(&header(0)));
+        assert!(gate.accept(&header(1)));
     }
 }

@@ -56,6 +56,12 @@ impl MpcController {
         self.triggered
     }
 
+    /// Forgets the previous plan and the trigger (a new run: the plant restarted).
+    pub fn reset(&mut self) {
+        self.last_verified = None;
+        self.triggered = false;
+    }
+
     /// Bounds each solve's time (the cycle's deadline).
     pub fn set_deadline(&mut self, deadline: Option<Duration>) {
         self.planner.set_max_solve_time(deadline);
@@ -122,11 +128,16 @@ impl MpcController {
                     decision.status = "invalid_input".into();
                 }
                 decision.failure = Some(error.to_string());
-                match &self.last_verified {
-                    Some((plan, from)) if ((cycle - from) as usize) < plan.controls.len() => {
+                // The previous plan's interval for this cycle, if it still covers it.
+                let shifted = self.last_verified.as_ref().and_then(|(plan, from)| {
+                    let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
+                    plan.controls.get(age).map(|rates| (*rates, *from))
+                });
+                match shifted {
+                    Some((rates, from)) => {
                         decision.kind = CommandKind::Shifted;
-                        decision.rates = plan.controls[(cycle - from) as usize];
-                        decision.source_plan_cycle = Some(*from);
+                        decision.rates = rates;
+                        decision.source_plan_cycle = Some(from);
                     }
                     _ => {
                         decision.kind = CommandKind::Fallback;

@@ -30,6 +30,8 @@ pub struct Planner {
     cold: IpoptSolver,
     warm: IpoptSolver,
     start: Vec<f64>,
+    /// The last tube that passed validation.
+    validated_tube: Option<DrivableTube>,
 }
 
 /// IPOPT settings, chosen by measurement (README, Performance).
@@ -92,6 +94,7 @@ impl Planner {
             layout,
             workspace,
             start,
+            validated_tube: None,
         })
     }
 
@@ -158,7 +161,12 @@ impl Planner {
         let started = Instant::now();
         let build_span = tracing::info_span!("build").entered();
         check_state(initial_state)?;
-        tube.validate(DEFAULT_MAX_QUADRANGLES)?;
+        // Validation is quadratic in the quadrangles; an MPC loop sees the
+        // same tube cycle after cycle, so it is checked once.
+        if self.validated_tube.as_ref() != Some(tube) {
+            tube.validate(DEFAULT_MAX_QUADRANGLES)?;
+            self.validated_tube = Some(tube.clone());
+        }
         tube.check_start(
             [initial_state[X], initial_state[Y]],
             initial_state[U] * self.options.horizon.duration_s(),

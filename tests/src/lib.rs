@@ -81,6 +81,13 @@ impl Processes {
         self.children.push((name.to_owned(), child));
     }
 
+    /// Whether the named background process is still running.
+    pub fn running(&mut self, name: &str) -> bool {
+        self.children
+            .iter_mut()
+            .any(|(n, child)| n == name && matches!(child.try_wait(), Ok(None)))
+    }
+
     /// kill -9 of the named background process.
     pub fn kill(&mut self, name: &str) {
         if let Some(index) = self.children.iter().position(|(n, _)| n == name) {

@@ -133,6 +133,7 @@ fn plant_with_ten_percent_less_friction() {
     println!("mu 0.72 in the plant, 0.8 in the planner: inside tube = {inside}, actual peak slip {:.3} deg", run.trajectory["peak_slip_deg"].as_f64().unwrap());
     assert_eq!(run.sim_exit, Some(if inside { 0 } else { 1 }));
     // Whatever the outcome, only verified plans (or their shifts) were commanded.
+    assert_eq!(run.audit.len(), 31, "one audit line per cycle");
     for line in &run.audit {
         assert!(
             line["kind"] == "plan" || line["kind"] == "shifted" || line["kind"] == "fallback",

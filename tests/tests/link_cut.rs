@@ -101,6 +101,10 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
     );
     assert_eq!(audit["reordered"], 0);
     assert!(received > 0);
+    assert!(
+        lost > 0,
+        "the cut overlapped the run (else this test tests nothing)"
+    );
     println!(
         "link cut 2 s: monitor received {received} of 31 cycles, {lost} reported lost; summary {}",
         summary["summary"]

@@ -72,6 +72,10 @@ fn injected_commands_seen(acl: bool, tag: &str, subnet: u8) -> usize {
         String::from_utf8_lossy(&inject.stderr)
     );
     std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(
+        processes.running("bridge"),
+        "the bridge is still up (its config was accepted)"
+    );
     let mut seen = 0;
     commands
         .drain(|c| seen += usize::from(c.steering_rates_rad_s[0] == 0.5))

@@ -113,6 +113,7 @@ struct Sim {
     samples: Vec<Sample>,
     kinds: std::collections::BTreeMap<&'static str, u64>,
     brake_requests: u64,
+    late_commands: u64,
 }
 
 impl Sim {
@@ -171,7 +172,35 @@ impl Sim {
     }
 }
 
+/// Checks the numeric options: a clear error instead of a panic or a silent 0.
+fn check_args(args: &Args) -> Result<(), String> {
+    let positive = [
+        ("--run", args.run),
+        ("--radius", args.radius),
+        ("--speed", args.speed),
+        ("--mass", args.mass),
+        ("--retransmit", args.retransmit),
+        ("--command-timeout", args.command_timeout),
+    ];
+    for (flag, value) in positive {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(format!("{flag} must be positive and finite, got {value}"));
+        }
+    }
+    if !(args.mu.is_finite() && args.mu > 0.0 && args.mu <= 2.0) {
+        return Err(format!("--mu must be in (0, 2], got {}", args.mu));
+    }
+    if !(args.actuator_lag.is_finite() && args.actuator_lag >= 0.0) {
+        return Err(format!(
+            "--actuator-lag must be >= 0 and finite, got {}",
+            args.actuator_lag
+        ));
+    }
+    Ok(())
+}
+
 fn run(args: &Args) -> Result<ExitCode, String> {
+    check_args(args)?;
     let curvature = match (args.straight, args.turn) {
         (true, _) => 0.0,
         (false, CurveTurn::Right) => -1.0 / args.radius,
@@ -213,6 +242,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         samples: Vec::new(),
         kinds: Default::default(),
         brake_requests: 0,
+        late_commands: 0,
     };
     let mut judged_tube: Option<DrivableTube> = None;
 
@@ -272,6 +302,15 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                             }
                             waiting_since_step = Some(sim.step);
                         }
+                    } else if command.cycle < sim.cycle() {
+                        // Computed for a cycle that is over: applying it now
+                        // would steer the wrong interval. Keep the hold.
+                        sim.late_commands += 1;
+                        tracing::warn!(
+                            command_cycle = command.cycle,
+                            sim_cycle = sim.cycle(),
+                            "dropped a late command"
+                        );
                     } else {
                         sim.apply(command);
                     }
@@ -307,6 +346,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
     if sim.step < run_steps {
         tracing::warn!(?outcome, "stopped before the end of the run");
+    }
+    if sim.late_commands > 0 {
+        sim.kinds.insert("late_dropped", sim.late_commands);
     }
     let verdict = report::finish(
         &args.out,

@@ -36,7 +36,16 @@ pub fn finish(
         })
         .collect();
     let trajectory: Vec<_> = samples.iter().map(|s| s.state).collect();
-    let (inside, peak, worst) = match tube {
+    let valid_tube = tube.filter(
+        |t| match t.validate(cis_core::tube::DEFAULT_MAX_QUADRANGLES) {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::error!("cannot judge the run: the received tube is invalid: {e}");
+                false
+            }
+        },
+    );
+    let (inside, peak, worst) = match valid_tube {
         Some(tube) => {
             let setup = VerifierSetup {
                 params: &model,
@@ -55,7 +64,7 @@ pub fn finish(
                 .iter()
                 .flat_map(|r| [r[9].abs(), r[10].abs()])
                 .fold(0.0, f64::max);
-            (None, peak, Some("no tube was received".to_owned()))
+            (None, peak, Some("no valid tube was received".to_owned()))
         }
     };
     let report = json!({

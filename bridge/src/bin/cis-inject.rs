@@ -48,7 +48,17 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    std::thread::sleep(Duration::from_millis(500));
+    // Wait until the session reaches the bridge, so that "nothing arrived"
+    // means refused, not "never connected".
+    let connected_by = std::time::Instant::now() + Duration::from_secs(10);
+    while session.info().peers_zid().wait().count() == 0 {
+        if std::time::Instant::now() > connected_by {
+            eprintln!("cis-inject: no connection to {} within 10 s", args.connect);
+            return ExitCode::from(3);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(200));
     let mut refused = 0;
     for sequence in 0..args.count {
         let header = Header {

@@ -69,11 +69,14 @@ impl KeyStats {
         self.hops_us
             .push(now_ns.saturating_sub(header.stamp_ns) as f64 * 1e-3);
         match self.last {
-            Some((id, last)) if id == header.publisher_id && header.sequence <= last => {
+            // Sequence 0 is a restarted publisher, not a reorder.
+            Some((id, last))
+                if id == header.publisher_id && header.sequence != 0 && header.sequence <= last =>
+            {
                 self.reordered += 1
             }
-            Some((id, last)) if id == header.publisher_id => {
-                self.lost += header.sequence - last - 1;
+            Some((id, last)) if id == header.publisher_id && header.sequence != 0 => {
+                self.lost = self.lost.saturating_add(header.sequence - last - 1);
                 self.last = Some((id, header.sequence));
             }
             _ => self.last = Some((header.publisher_id, header.sequence)),

@@ -27,6 +27,7 @@ pub struct Loop {
     pending: Option<StateMsg>,
     tube: Option<TubeMsg>,
     last_answer: Option<CommandMsg>,
+    state_publisher: Option<u32>,
     cycles: u64,
     dropped: u64,
     rejected: u64,
@@ -54,6 +55,7 @@ impl Loop {
             pending: None,
             tube: None,
             last_answer: None,
+            state_publisher: None,
             cycles: 0,
             dropped: 0,
             rejected: 0,
@@ -65,6 +67,19 @@ impl Loop {
     }
 
     pub fn on_state(&mut self, state: StateMsg) {
+        if self.state_publisher != Some(state.header.publisher_id) {
+            // A new plant (a restarted sim): its cycles start again, and the
+            // previous run's plans and answers do not apply to it.
+            if self.state_publisher.is_some() {
+                tracing::warn!(
+                    publisher = state.header.publisher_id,
+                    "a new state publisher: starting over"
+                );
+            }
+            self.state_publisher = Some(state.header.publisher_id);
+            self.last_answer = None;
+            self.controller.reset();
+        }
         if state.cycle_start {
             self.pending = Some(state);
         }

@@ -81,7 +81,18 @@ fn run(args: &Args) -> Result<(), String> {
         .with(audit_layer)
         .init();
 
+    for (flag, value) in [
+        ("--max-state-age", args.max_state_age),
+        ("--max-tube-age", args.max_tube_age),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(format!("{flag} must be positive and finite, got {value}"));
+        }
+    }
     let deadline = match args.deadline {
+        Some(ms) if !ms.is_finite() || ms < 0.0 => {
+            return Err(format!("--deadline must be >= 0 and finite, got {ms}"))
+        }
         Some(ms) if ms > 0.0 => Some(Duration::from_secs_f64(ms * 1e-3)),
         Some(_) => None,
         None if args.lockstep => None,
