@@ -69,3 +69,100 @@ fn planner_killed_and_restarted_resumes_with_verified_plans() {
         "{stderr}"
     );
 }
+
+/// Waits until the audit file has at least `lines` lines.
+fn wait_for_lines(path: &std::path::Path, lines: usize) {
+    let mut waited = 0;
+    while std::fs::read_to_string(path)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < lines
+    {
+        std::thread::sleep(Duration::from_millis(50));
+        waited += 1;
+        assert!(waited < 600, "the run never reached {lines} cycles");
+    }
+}
+
+#[test]
+fn sim_killed_and_restarted_starts_a_new_run_that_the_planner_follows() {
+    let mut processes = Processes::new("simrestart");
+    processes.spawn("perception", processes.command("perception-stub"));
+    let mut command = processes.command("planner");
+    command.args(["--lockstep", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", command);
+    let mut command = processes.command("vehicle-sim");
+    command.args(["--lockstep", "--run", "3", "--out", "first.json"]);
+    processes.spawn("sim", command);
+    let audit = processes.dir.join("audit.jsonl");
+    wait_for_lines(&audit, 6);
+    processes.kill("sim");
+    let before = std::fs::read_to_string(&audit).unwrap().lines().count();
+
+    let output = processes
+        .command("vehicle-sim")
+        .args(["--lockstep", "--run", "3", "--out", "second.json"])
+        .stdout(Stdio::piped())
+        .output()
+        .expect("restart vehicle-sim");
+    processes.stop();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("INSIDE the tube"), "{stdout}");
+    // The planner followed the new run from its cycle 0 with verified plans.
+    let lines: Vec<serde_json::Value> = processes
+        .read("audit.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // (A cycle of the old run may still finish after the kill.)
+    assert!(
+        lines.len() >= before + 31,
+        "{} lines, {before} before the restart",
+        lines.len()
+    );
+    let after = &lines[lines.len() - 31..];
+    for (i, line) in after.iter().enumerate() {
+        assert_eq!(
+            line["cycle"], i as u64,
+            "the new run's cycles from 0: {line}"
+        );
+    }
+    assert!(after.iter().all(|l| l["kind"] == "plan"), "{after:?}");
+    assert!(processes
+        .read("planner.log")
+        .contains("new state publisher"));
+}
+
+#[test]
+fn perception_killed_and_restarted_resumes_the_run() {
+    let mut processes = Processes::new("perceptionrestart");
+    processes.spawn("perception", processes.command("perception-stub"));
+    let mut command = processes.command("planner");
+    command.args(["--lockstep", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", command);
+    let sim = processes
+        .command("vehicle-sim")
+        .args(["--lockstep", "--run", "3", "--out", "trajectory.json"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start vehicle-sim");
+    wait_for_lines(&processes.dir.join("audit.jsonl"), 6);
+    processes.kill("perception");
+    std::thread::sleep(Duration::from_millis(500));
+    processes.spawn("perception-restarted", processes.command("perception-stub"));
+    let output = sim.wait_with_output().expect("sim finished");
+    processes.stop();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(0), "{stdout}");
+    let lines: Vec<serde_json::Value> = processes
+        .read("audit.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 31);
+    assert!(
+        lines.iter().all(|l| l["kind"] == "plan"),
+        "every cycle, before and after the restart, is a verified plan"
+    );
+}
