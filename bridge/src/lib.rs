@@ -12,6 +12,7 @@ pub mod record;
 
 use cis_core::wire::WIRE_VERSION;
 use zenoh::bytes::Encoding;
+use zenoh::Wait;
 
 /// The topic names (the last part of the iceoryx2 service names).
 pub const TOPICS: [&str; 5] = ["state", "tube", "command", "plan", "audit"];
@@ -41,4 +42,46 @@ pub fn check_vehicle_id(id: &str) -> Result<(), String> {
     } else {
         Ok(())
     }
+}
+
+/// Opens a Zenoh session from a config file plus endpoint overrides.
+/// Without a file: a peer (it keeps retrying its connect endpoints, where a
+/// client gives up at once) with multicast scouting off.
+pub fn open_session(
+    config: Option<&std::path::Path>,
+    listen: &[String],
+    connect: &[String],
+) -> Result<zenoh::Session, String> {
+    let mut zconfig = match config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
+        None => zenoh::Config::default(),
+    };
+    let set = |zconfig: &mut zenoh::Config, path: &str, value: String| {
+        zconfig
+            .insert_json5(path, &value)
+            .map_err(|e| format!("zenoh config {path} = {value}: {e}"))
+    };
+    if config.is_none() {
+        // Without a file: a peer, no multicast scouting (slow, and it fails in containers).
+        set(&mut zconfig, "mode", "\"peer\"".into())?;
+        set(&mut zconfig, "scouting/multicast/enabled", "false".into())?;
+    }
+    if !listen.is_empty() {
+        set(
+            &mut zconfig,
+            "listen/endpoints",
+            serde_json::to_string(listen).map_err(|e| e.to_string())?,
+        )?;
+    }
+    if !connect.is_empty() {
+        set(
+            &mut zconfig,
+            "connect/endpoints",
+            serde_json::to_string(connect).map_err(|e| e.to_string())?,
+        )?;
+    }
+    zenoh::open(zconfig)
+        .wait()
+        .map_err(|e| format!("cannot open the zenoh session: {e}"))
 }

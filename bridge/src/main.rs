@@ -9,7 +9,7 @@ mod reverse;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use cis_bridge::{attachment, check_vehicle_id, json_key, key, postcard_encoding};
+use cis_bridge::{attachment, check_vehicle_id, json_key, key, open_session, postcard_encoding};
 use cis_core::wire::{self, AuditRecord, CommandMsg, PlanMsg, StateMsg, TubeMsg, WireMessage};
 use cis_transport::{services, Receiver};
 use clap::Parser;
@@ -55,46 +55,6 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
-}
-
-/// Opens a Zenoh session from a config file plus endpoint overrides.
-pub fn open_session(
-    config: Option<&PathBuf>,
-    listen: &[String],
-    connect: &[String],
-) -> Result<zenoh::Session, String> {
-    let mut zconfig = match config {
-        Some(path) => zenoh::Config::from_file(path)
-            .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
-        None => zenoh::Config::default(),
-    };
-    let set = |zconfig: &mut zenoh::Config, path: &str, value: String| {
-        zconfig
-            .insert_json5(path, &value)
-            .map_err(|e| format!("zenoh config {path} = {value}: {e}"))
-    };
-    if config.is_none() {
-        // Without a file: a peer, no multicast scouting (slow, and it fails in containers).
-        set(&mut zconfig, "mode", "\"peer\"".into())?;
-        set(&mut zconfig, "scouting/multicast/enabled", "false".into())?;
-    }
-    if !listen.is_empty() {
-        set(
-            &mut zconfig,
-            "listen/endpoints",
-            serde_json::to_string(listen).map_err(|e| e.to_string())?,
-        )?;
-    }
-    if !connect.is_empty() {
-        set(
-            &mut zconfig,
-            "connect/endpoints",
-            serde_json::to_string(connect).map_err(|e| e.to_string())?,
-        )?;
-    }
-    zenoh::open(zconfig)
-        .wait()
-        .map_err(|e| format!("cannot open the zenoh session: {e}"))
 }
 
 /// One local topic forwarded to Zenoh.
@@ -196,7 +156,7 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
 
 fn run(args: &Args) -> Result<(), String> {
     check_vehicle_id(&args.vehicle_id)?;
-    let session = open_session(args.zenoh_config.as_ref(), &args.listen, &[])?;
+    let session = open_session(args.zenoh_config.as_deref(), &args.listen, &[])?;
     let reverse_publisher = std::process::id() | 0x8000_0000;
     let _reverse = reverse::start(
         &session,

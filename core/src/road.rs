@@ -340,7 +340,7 @@ mod tests {
             .filter(|&k| distance(tube.left[k], tube.left[k + 1]) < 1.5)
             .collect();
         assert_eq!(short.len(), 1);
-        tube.check_start([0.0, 0.0], 35.0 * 3.0).unwrap();
+        tube.check_start([0.0, 0.0], 35.0 * 3.0, 0.0).unwrap();
     }
 
     #[test]
@@ -356,7 +356,7 @@ mod tests {
                     };
                     let scenario = generate(&spec, &VehicleParams::default()).unwrap();
                     scenario.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
-                    scenario.tube.check_start([0.0, 0.0], 105.0).unwrap();
+                    scenario.tube.check_start([0.0, 0.0], 105.0, 0.0).unwrap();
                 }
             }
         }

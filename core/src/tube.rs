@@ -186,11 +186,17 @@ impl DrivableTube {
         self.check_boundaries_do_not_cross()
     }
 
-    /// Checks that the car at `position` is inside and that the tube reaches
-    /// `needed_m` along its centre ahead of the car.
-    pub fn check_start(&self, position: Point, needed_m: f64) -> Result<(), TubeError> {
+    /// Checks that the car at `position` is inside (within `tolerance_m`, the
+    /// verifier's: a car the verifier keeps in the tube may ride its edge) and
+    /// that the tube reaches `needed_m` along its centre ahead of the car.
+    pub fn check_start(
+        &self,
+        position: Point,
+        needed_m: f64,
+        tolerance_m: f64,
+    ) -> Result<(), TubeError> {
         let outside_m = self.distance_outside(position);
-        if outside_m > 0.0 {
+        if outside_m.is_nan() || outside_m > tolerance_m {
             return Err(TubeError::StartOutside {
                 x: position[0],
                 y: position[1],
@@ -414,12 +420,12 @@ mod tests {
     fn start_checks_length_ahead() {
         let tube = straight(5); // 40 m long
         assert!(matches!(
-            tube.check_start([5.0, 0.0], 100.0),
+            tube.check_start([5.0, 0.0], 100.0, 0.0),
             Err(TubeError::TooShort { .. })
         ));
-        assert!(tube.check_start([5.0, 0.0], 30.0).is_ok());
+        assert!(tube.check_start([5.0, 0.0], 30.0, 0.0).is_ok());
         assert!(matches!(
-            tube.check_start([5.0, 3.0], 10.0),
+            tube.check_start([5.0, 3.0], 10.0, 0.0),
             Err(TubeError::StartOutside { .. })
         ));
     }

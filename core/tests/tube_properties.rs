@@ -136,7 +136,7 @@ proptest! {
         let scenario = generate(&spec, &VehicleParams::default()).unwrap();
         prop_assert!(scenario.tube.validate(DEFAULT_MAX_QUADRANGLES).is_ok());
         prop_assert!(plain_road(&spec).unwrap().validate(DEFAULT_MAX_QUADRANGLES).is_ok());
-        prop_assert!(scenario.tube.check_start([0.0, 0.0], 35.0 * 3.0).is_ok());
+        prop_assert!(scenario.tube.check_start([0.0, 0.0], 35.0 * 3.0, 0.0).is_ok());
     }
 
     #[test]
@@ -151,7 +151,7 @@ proptest! {
         // Either outcome is fine; a panic fails the test.
         match tube.validate(DEFAULT_MAX_QUADRANGLES) {
             Ok(()) => {
-                let _ = tube.check_start([0.0, 0.0], 105.0);
+                let _ = tube.check_start([0.0, 0.0], 105.0, 0.0);
             }
             Err(error) => prop_assert!(!error.to_string().is_empty()),
         }

@@ -149,7 +149,7 @@ mod tests {
         assert!(present);
         after.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
         // 55 m ahead of the car at 0.5 s: the car cruises 17.5 m meanwhile.
-        after.check_start([17.0, -0.3], 105.0).unwrap();
+        after.check_start([17.0, -0.3], 105.0, 0.0).unwrap();
     }
 
     #[test]

@@ -170,6 +170,7 @@ impl Planner {
         tube.check_start(
             [initial_state[X], initial_state[Y]],
             initial_state[U] * self.options.horizon.duration_s(),
+            self.options.verifier.tube_m,
         )?;
         let terminal = steady_cornering(
             &self.options.params,
@@ -182,7 +183,7 @@ impl Planner {
         if self.layout.epigraph && multipliers.is_none() {
             // Start s at the guess's own peak, inside its bounds.
             if ensure_values(&self.layout, &data, &mut self.workspace, &x) {
-                let peak = self.workspace_peak_slip_deg();
+                let peak = self.workspace.peak_slip_deg();
                 x[self.layout.epigraph_column()] = (peak + 0.1).min(data.slip_limit_deg - 1e-3);
             }
         }
@@ -265,17 +266,6 @@ impl Planner {
                 rejected: Box::new(plan),
             })
         }
-    }
-
-    fn workspace_peak_slip_deg(&self) -> f64 {
-        self.workspace
-            .trajectory
-            .iter()
-            .map(|s| {
-                let [f, r] = cis_core::model::slip_angles_rad(&self.options.params, s);
-                f.abs().max(r.abs()).to_degrees()
-            })
-            .fold(0.0, f64::max)
     }
 
     /// The previous plan's point and multipliers shifted by one control

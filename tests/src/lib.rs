@@ -70,6 +70,16 @@ impl Processes {
         command
     }
 
+    /// Like [`Processes::command`], run inside network namespace `ns`.
+    pub fn command_in(&self, hosts: &netns::NamespacePair, ns: &str, binary: &str) -> Command {
+        let mut command = hosts.command_in(ns, &bin_dir().join(binary));
+        command
+            .env("CIS_IPC_NAMESPACE", &self.namespace)
+            .env("RUST_LOG", "warn")
+            .current_dir(&self.dir);
+        command
+    }
+
     /// Starts a background process, its stderr in `<name>.log`.
     pub fn spawn(&mut self, name: &str, mut command: Command) {
         let log = std::fs::File::create(self.dir.join(format!("{name}.log"))).expect("log file");

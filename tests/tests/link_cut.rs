@@ -14,14 +14,7 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
     let mut processes = Processes::new("linkcut");
     let endpoint_a = format!("tcp/{}:7447", hosts.address_a);
     let bin = bin_dir();
-    let in_a = |processes: &Processes, binary: &str| {
-        let mut command = hosts.command_in(&hosts.a, &bin.join(binary));
-        command
-            .env("CIS_IPC_NAMESPACE", &processes.namespace)
-            .env("RUST_LOG", "warn")
-            .current_dir(&processes.dir);
-        command
-    };
+    let in_a = |processes: &Processes, binary: &str| processes.command_in(&hosts, &hosts.a, binary);
     let mut bridge = in_a(&processes, "bridge");
     bridge.args(["--vehicle-id", "veh6", "--listen", &endpoint_a]);
     processes.spawn("bridge", bridge);
@@ -34,7 +27,7 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
             "veh6",
             "--json",
             "--cycles",
-            "31",
+            "61",
             "--idle-timeout",
             "8",
         ])
@@ -48,7 +41,8 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
     planner.args(["--lockstep", "--audit", "audit.jsonl"]);
     processes.spawn("planner", planner);
     let sim = in_a(&processes, "vehicle-sim")
-        .args(["--lockstep", "--run", "3", "--out", "trajectory.json"])
+        // 6 s: the run goes on well after the link is back.
+        .args(["--lockstep", "--run", "6", "--out", "trajectory.json"])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
@@ -74,7 +68,7 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert_eq!(local.len(), 31);
+    assert_eq!(local.len(), 61);
     assert!(local
         .iter()
         .all(|l| l["kind"] == "plan" && l["deadline_met"] == true));
@@ -100,13 +94,18 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
         "received {received} + lost {lost} covers cycles 0..={last_cycle}"
     );
     assert_eq!(audit["reordered"], 0);
-    assert!(received > 0);
+    // The monitor reconnected by itself: it saw the run's last cycle.
+    assert_eq!(last_cycle, 60, "the monitor never got past the cut");
+    // The cut overlapped the run (else this test tests nothing): what was
+    // sent during it was either lost, or held back by TCP and delivered late
+    // (Zenoh's lease is longer than the cut).
+    let worst_hop_us = audit["hop_us_p99"].as_f64().unwrap_or(0.0);
     assert!(
-        lost > 0,
-        "the cut overlapped the run (else this test tests nothing)"
+        lost > 0 || worst_hop_us > 1e6,
+        "the cut left no trace: lost {lost}, p99 hop {worst_hop_us} us"
     );
     println!(
-        "link cut 2 s: monitor received {received} of 31 cycles, {lost} reported lost; summary {}",
+        "link cut 2 s: monitor received {received} of 61 cycles, {lost} reported lost; summary {}",
         summary["summary"]
     );
 }

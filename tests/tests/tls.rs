@@ -95,14 +95,7 @@ fn only_a_monitor_with_the_right_certificate_connects() {
     }
 
     let bin = bin_dir();
-    let in_a = |processes: &Processes, binary: &str| {
-        let mut command = hosts.command_in(&hosts.a, &bin.join(binary));
-        command
-            .env("CIS_IPC_NAMESPACE", &processes.namespace)
-            .env("RUST_LOG", "warn")
-            .current_dir(&processes.dir);
-        command
-    };
+    let in_a = |processes: &Processes, binary: &str| processes.command_in(&hosts, &hosts.a, binary);
     let mut bridge = in_a(&processes, "bridge");
     bridge.args(["--vehicle-id", "veh5", "--zenoh-config", "bridge.json5"]);
     processes.spawn("bridge", bridge);

@@ -13,14 +13,7 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     let mut processes = Processes::new("twohosts");
     let endpoint_a = format!("tcp/{}:7447", hosts.address_a);
     let bin = bin_dir();
-    let in_a = |processes: &Processes, binary: &str| {
-        let mut command = hosts.command_in(&hosts.a, &bin.join(binary));
-        command
-            .env("CIS_IPC_NAMESPACE", &processes.namespace)
-            .env("RUST_LOG", "warn")
-            .current_dir(&processes.dir);
-        command
-    };
+    let in_a = |processes: &Processes, binary: &str| processes.command_in(&hosts, &hosts.a, binary);
     let mut bridge = in_a(&processes, "bridge");
     bridge.args([
         "--vehicle-id",
@@ -144,14 +137,7 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
     let mut processes = Processes::new("jsonmirror");
     let endpoint_a = format!("tcp/{}:7447", hosts.address_a);
     let bin = bin_dir();
-    let in_a = |processes: &Processes, binary: &str| {
-        let mut command = hosts.command_in(&hosts.a, &bin.join(binary));
-        command
-            .env("CIS_IPC_NAMESPACE", &processes.namespace)
-            .env("RUST_LOG", "warn")
-            .current_dir(&processes.dir);
-        command
-    };
+    let in_a = |processes: &Processes, binary: &str| processes.command_in(&hosts, &hosts.a, binary);
     let mut bridge = in_a(&processes, "bridge");
     bridge.args([
         "--vehicle-id",

@@ -29,22 +29,10 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let mut config = zenoh::Config::default();
-    let settings = [
-        ("mode", "\"peer\"".to_owned()),
-        ("scouting/multicast/enabled", "false".to_owned()),
-        ("connect/endpoints", format!("[\"{}\"]", args.connect)),
-    ];
-    for (path, value) in settings {
-        if let Err(e) = config.insert_json5(path, &value) {
-            eprintln!("cis-inject: config {path}: {e}");
-            return ExitCode::from(2);
-        }
-    }
-    let session = match zenoh::open(config).wait() {
+    let session = match cis_bridge::open_session(None, &[], std::slice::from_ref(&args.connect)) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("cis-inject: cannot connect: {e}");
+            eprintln!("cis-inject: {e}");
             return ExitCode::from(2);
         }
     };

@@ -110,34 +110,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn open(args: &Args) -> Result<zenoh::Session, String> {
-    let mut config = match &args.zenoh_config {
-        Some(path) => zenoh::Config::from_file(path)
-            .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
-        None => {
-            let mut c = zenoh::Config::default();
-            // A peer keeps retrying its connect endpoints; a client gives up at once.
-            c.insert_json5("mode", "\"peer\"")
-                .map_err(|e| e.to_string())?;
-            c.insert_json5("scouting/multicast/enabled", "false")
-                .map_err(|e| e.to_string())?;
-            c
-        }
-    };
-    if !args.connect.is_empty() {
-        let endpoints = serde_json::to_string(&args.connect).map_err(|e| e.to_string())?;
-        config
-            .insert_json5("connect/endpoints", &endpoints)
-            .map_err(|e| format!("connect endpoints: {e}"))?;
-    }
-    zenoh::open(config)
-        .wait()
-        .map_err(|e| format!("cannot connect: {e}"))
-}
-
 fn run(args: &Args) -> Result<(), String> {
     check_vehicle_id(&args.vehicle_id)?;
-    let session = open(args)?;
+    let session = cis_bridge::open_session(args.zenoh_config.as_deref(), &[], &args.connect)?;
     if args.raw_json_mirror {
         return raw_json_mirror(args, session);
     }

@@ -130,6 +130,14 @@ impl Workspace {
         }
     }
 
+    /// Peak |slip| of the last values pass over every point, degrees.
+    pub fn peak_slip_deg(&self) -> f64 {
+        self.slips_deg
+            .iter()
+            .flatten()
+            .fold(0.0, |peak, a| peak.max(a.abs()))
+    }
+
     /// Forgets cached evaluations (new problem data).
     pub fn invalidate(&mut self) {
         self.values_valid = false;
@@ -538,13 +546,21 @@ pub fn ensure_derivatives(
         g[index] = 1.0;
         g
     };
-    let mut terminal_gradients = vec![unit(V), unit(OMEGA), unit(DELTA_F)];
-    if layout.axes == 2 {
-        terminal_gradients.push(unit(DELTA_R));
-    }
-    terminal_gradients.push(residuals.offset_gradient);
-    terminal_gradients.push(residuals.course_gradient);
-    for (k, gradient) in terminal_gradients.iter().enumerate() {
+    // Row order as in `constraints`: v, omega, delta_f, [delta_r], offset, course.
+    let all_gradients = [
+        unit(V),
+        unit(OMEGA),
+        unit(DELTA_F),
+        unit(DELTA_R),
+        residuals.offset_gradient,
+        residuals.course_gradient,
+    ];
+    let terminal_gradients = all_gradients
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != 3 || layout.axes == 2)
+        .map(|(_, g)| g);
+    for (k, gradient) in terminal_gradients.enumerate() {
         project(
             layout,
             &ws.sensitivity,
