@@ -3,14 +3,21 @@
 //! steering command. It never commands from a plan the verifier rejected:
 //! it uses this cycle's verified plan, else the previous verified plan
 //! shifted, else an explicit fallback (hold the lane, brake).
+//!
+//! A solve cut short by the deadline leaves an iterate the verifier
+//! rejected. It is never commanded, but the next cycle's solve starts from
+//! it (shifted), so a manoeuvre whose first solve needs more than one
+//! cycle's budget converges over two or three cycles instead of never.
 
 use std::time::Duration;
 
+use cis_core::rk4;
 use cis_core::state::{StateVector, SteeringRates};
 use cis_core::wire::CommandKind;
 use cis_core::DrivableTube;
 
 use crate::error::PlanError;
+use crate::ipopt::SolveStatus;
 use crate::plan::Plan;
 use crate::planner::Planner;
 
@@ -39,6 +46,9 @@ pub struct CycleDecision {
 pub struct MpcController {
     planner: Planner,
     last_verified: Option<(Plan, u64)>,
+    /// The last rejected iterate of a solve the deadline stopped: a warm
+    /// start only, never a command.
+    last_iterate: Option<(Plan, u64)>,
     triggered: bool,
 }
 
@@ -47,6 +57,7 @@ impl MpcController {
         Self {
             planner,
             last_verified: None,
+            last_iterate: None,
             triggered: false,
         }
     }
@@ -59,7 +70,19 @@ impl MpcController {
     /// Forgets the previous plan and the trigger (a new run: the plant restarted).
     pub fn reset(&mut self) {
         self.last_verified = None;
+        self.last_iterate = None;
         self.triggered = false;
+    }
+
+    /// The state one control interval ahead under constant steering rates,
+    /// by the planner's own model (RK4 at its integration step): where the
+    /// plant will be when a command computed now takes effect.
+    pub fn predict_next_interval(&self, state: &StateVector, rates: &SteeringRates) -> StateVector {
+        let options = self.planner.options();
+        let horizon = &options.horizon;
+        (0..horizon.steps_per_interval).fold(*state, |x, _| {
+            rk4::step(&options.params, &x, rates, horizon.step_s())
+        })
     }
 
     /// Bounds each solve's time (the cycle's deadline).
@@ -92,13 +115,16 @@ impl MpcController {
             return decision;
         }
         self.triggered = true;
-        // Warm-start only from the previous cycle's plan: its shift matches.
-        let warm = self
-            .last_verified
-            .as_ref()
-            .filter(|(_, c)| c + 1 == cycle)
-            .map(|(p, _)| p);
-        match self.planner.solve(state, tube, warm) {
+        // Warm-start only from the previous cycle's plan (its shift
+        // matches): the verified one, else the iterate the deadline cut.
+        let warm = [&self.last_verified, &self.last_iterate]
+            .into_iter()
+            .flatten()
+            .find(|(_, c)| c + 1 == cycle)
+            .map(|(plan, _)| plan);
+        let result = self.planner.solve(state, tube, warm);
+        self.last_iterate = None;
+        match result {
             Ok(plan) => {
                 decision.kind = CommandKind::Plan;
                 decision.rates = plan.controls[0];
@@ -119,6 +145,9 @@ impl MpcController {
                     ..
                 } = &error
                 {
+                    if *status == SolveStatus::DeadlineExceeded {
+                        self.last_iterate = Some(((**rejected).clone(), cycle));
+                    }
                     decision.status = status.to_string();
                     decision.iterations = *iterations;
                     decision.build_s = rejected.info.build_s;

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use cis_core::state::{check_state, StateVector, SteeringRates, U, X, Y};
+use cis_core::state::{check_state, StateVector, SteeringRates, DELTA_F, DELTA_R, U, X, Y};
 use cis_core::steady::steady_cornering;
 use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
 use cis_core::verify::{verify, VerifierSetup};
@@ -34,6 +34,10 @@ pub struct Planner {
     validated_tube: Option<DrivableTube>,
 }
 
+/// A steering angle this close to steady cornering's needs no steer-back
+/// guess (the seed's start differs from the target lane's by 4e-5 rad).
+const STEADY_STEER_TOLERANCE_RAD: f64 = 1e-3;
+
 /// IPOPT settings, chosen by measurement (README, Performance).
 fn new_solver(options: &PlannerOptions, warm: bool) -> Result<IpoptSolver, PlanError> {
     let mut settings = vec![
@@ -44,9 +48,17 @@ fn new_solver(options: &PlannerOptions, warm: bool) -> Result<IpoptSolver, PlanE
             OptionValue::Str("limited-memory".into()),
         ),
         ("limited_memory_max_history", OptionValue::Int(6)),
-        // AMD ordering: 30% faster than MUMPS's automatic choice on this KKT
-        // (dense control prefixes per point).
-        ("mumps_pivot_order", OptionValue::Int(0)),
+        // The quasi-Newton update as extra rows of the one factorised KKT
+        // system, instead of Sherman-Morrison with 2 x history extra solves
+        // per iteration: 287 -> 155 ms on the seed.
+        (
+            "limited_memory_aug_solver",
+            OptionValue::Str("extended".into()),
+        ),
+        // SCOTCH nested dissection: 155 -> 108 ms on the seed, against AMD
+        // (which was 30% faster than MUMPS's automatic choice) on this KKT
+        // of dense control prefixes per point.
+        ("mumps_pivot_order", OptionValue::Int(3)),
         ("mu_strategy", OptionValue::Str("adaptive".into())),
         ("tol", OptionValue::Num(options.tolerance)),
         (
@@ -116,16 +128,50 @@ impl Planner {
         warm_start: Option<&Plan>,
     ) -> Result<Plan, PlanError> {
         match warm_start {
-            None => self.solve_from_guess(
-                initial_state,
-                tube,
-                &vec![[0.0, 0.0]; self.layout.intervals],
-            ),
+            None => {
+                let guess = self.steer_back_guess(initial_state, tube);
+                self.solve_from_guess(initial_state, tube, &guess)
+            }
             Some(previous) => {
                 let (x, multipliers) = self.shifted(previous)?;
                 self.run(initial_state, tube, x, Some(multipliers))
             }
         }
+    }
+
+    /// The cold guess: steer at the rate limit back to the steering angles of
+    /// steady cornering in the target lane, then hold them. From the seed's
+    /// steady start this is all zeros; from a car caught mid-manoeuvre (a
+    /// restarted planner, a held steering angle) it keeps the guess's
+    /// trajectory near the road instead of spinning it out of the tube.
+    fn steer_back_guess(&self, state: &StateVector, tube: &DrivableTube) -> Vec<SteeringRates> {
+        let mut guess = vec![[0.0, 0.0]; self.layout.intervals];
+        let Ok(target) = steady_cornering(
+            &self.options.params,
+            state[U],
+            tube.target_lane.curvature_1_m(),
+        ) else {
+            return guess; // the solve reports the bad state or curvature
+        };
+        let limits = &self.options.limits;
+        let axes = [
+            (DELTA_F, target.delta_f_rad, limits.front_rate_max_rad_s),
+            (DELTA_R, target.delta_r_rad, limits.rear_rate_max_rad_s),
+        ];
+        let interval_s = self.options.horizon.interval_s();
+        for (axis, &(index, target_rad, rate_max)) in axes.iter().enumerate().take(self.layout.axes)
+        {
+            let mut angle = state[index];
+            if (target_rad - angle).abs() <= STEADY_STEER_TOLERANCE_RAD {
+                continue; // already steering as in steady cornering
+            }
+            for rates in guess.iter_mut() {
+                let rate = ((target_rad - angle) / interval_s).clamp(-rate_max, rate_max);
+                rates[axis] = if rate.is_finite() { rate } else { 0.0 };
+                angle += rates[axis] * interval_s;
+            }
+        }
+        guess
     }
 
     /// Cold solve from the given steering-rate guess (one per interval).

@@ -114,6 +114,12 @@ struct Sim {
     kinds: std::collections::BTreeMap<&'static str, u64>,
     brake_requests: u64,
     late_commands: u64,
+    /// Real time: a command computed ahead for a later cycle, applied when
+    /// that cycle starts.
+    pending_command: Option<CommandMsg>,
+    /// 10 ms ticks spent holding the steering because commands went stale.
+    stale_ticks: u64,
+    was_stale: bool,
 }
 
 impl Sim {
@@ -164,10 +170,32 @@ impl Sim {
         self.last_command = Some(command);
     }
 
-    /// Integrates 10 ms and publishes the new state.
+    /// Integrates 10 ms and publishes the new state; at a cycle's start,
+    /// first applies the command computed ahead for it.
     fn advance(&mut self) -> Result<(), String> {
         self.plant.advance(STATE_PERIOD_S);
         self.step += 1;
+        if self.step % STATES_PER_CYCLE == 0 {
+            if let Some(command) = self.pending_command.filter(|c| c.cycle == self.cycle()) {
+                self.pending_command = None;
+                self.apply(command);
+            }
+        }
+        let stale = self.plant.command_stale();
+        if stale {
+            self.stale_ticks += 1;
+        }
+        if stale != self.was_stale {
+            if stale {
+                tracing::warn!(
+                    cycle = self.cycle(),
+                    "commands are stale: holding the steering angles (flagged in the state)"
+                );
+            } else {
+                tracing::info!(cycle = self.cycle(), "commands resumed");
+            }
+            self.was_stale = stale;
+        }
         self.publish(true)
     }
 }
@@ -243,6 +271,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         kinds: Default::default(),
         brake_requests: 0,
         late_commands: 0,
+        pending_command: None,
+        stale_ticks: 0,
+        was_stale: false,
     };
     let mut judged_tube: Option<DrivableTube> = None;
 
@@ -311,6 +342,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                             sim_cycle = sim.cycle(),
                             "dropped a late command"
                         );
+                    } else if command.cycle > sim.cycle() {
+                        // Planned ahead (the planner compensates its own
+                        // delay): takes effect when its cycle starts.
+                        sim.pending_command = Some(command);
                     } else {
                         sim.apply(command);
                     }
@@ -355,9 +390,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         &sim.samples,
         judged_tube.as_ref(),
         &settings,
-        &sim.kinds,
-        sim.brake_requests,
-        sim.plant.counters,
+        &report::RunCounts {
+            kinds: sim.kinds,
+            brake_requests: sim.brake_requests,
+            plant: sim.plant.counters,
+            stale_command_s: sim.stale_ticks as f64 * STATE_PERIOD_S,
+        },
     )?;
     Ok(if verdict {
         ExitCode::SUCCESS

@@ -12,6 +12,15 @@ use vehicle_sim::plant::{PlantCounters, PlantSettings};
 
 use crate::Sample;
 
+/// What the run counted: commands by kind, fallback brake requests, the
+/// plant's corrections, and the time the steering was held on stale commands.
+pub struct RunCounts {
+    pub kinds: BTreeMap<&'static str, u64>,
+    pub brake_requests: u64,
+    pub plant: PlantCounters,
+    pub stale_command_s: f64,
+}
+
 /// Writes `out` (JSON) and a CSV beside it, prints the outcome, and returns
 /// whether the car stayed inside the tube within every path limit.
 pub fn finish(
@@ -19,10 +28,14 @@ pub fn finish(
     samples: &[Sample],
     tube: Option<&DrivableTube>,
     settings: &PlantSettings,
-    kinds: &BTreeMap<&'static str, u64>,
-    brake_requests: u64,
-    counters: PlantCounters,
+    counts: &RunCounts,
 ) -> Result<bool, String> {
+    let RunCounts {
+        kinds,
+        brake_requests,
+        plant: counters,
+        stale_command_s,
+    } = counts;
     // Slips as the planner's model sees them (its parameters, not the plant's).
     let model = VehicleParams::default();
     let rows: Vec<Vec<f64>> = samples
@@ -79,6 +92,7 @@ pub fn finish(
         "clamped_rate_commands": counters.clamped_rates,
         "angle_limited_steps": counters.angle_limited_steps,
         "rejected_commands": counters.rejected_commands,
+        "stale_command_s": stale_command_s,
         "plant": { "mu": settings.params.tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator_lag_s },
         "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
@@ -107,7 +121,7 @@ pub fn finish(
         None => "not judged: no tube was received".to_owned(),
     };
     println!("vehicle-sim: {} samples, {verdict_text}", samples.len());
-    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; fallback brake requests {brake_requests}; clamped {}", counters.clamped_rates);
+    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; fallback brake requests {brake_requests}; clamped {}; steering held on stale commands {stale_command_s:.2} s", counters.clamped_rates);
     println!(
         "vehicle-sim: wrote {} and {}",
         out.display(),

@@ -105,11 +105,13 @@ impl Loop {
             return Ok(());
         };
         if let Some(answer) = self.last_answer {
-            if state.cycle < answer.cycle {
+            // Real time answers each state for the next cycle.
+            let answered = answer.cycle.saturating_sub(u64::from(!self.lockstep));
+            if state.cycle < answered {
                 self.pending = None;
                 return Ok(());
             }
-            if state.cycle == answer.cycle {
+            if state.cycle == answered {
                 // The sim repeated the cycle's state: repeat the answer.
                 self.pending = None;
                 return self
@@ -167,10 +169,26 @@ impl Loop {
         };
         drop(take);
 
+        // In real time the command takes effect at the next cycle's start,
+        // one interval after this state: plan from where the car will be
+        // then, under the command it is executing now. (In lockstep the sim
+        // waits, so the command answers this cycle.)
+        let (answer_cycle, plan_from) = if self.lockstep {
+            (state.cycle, state.state)
+        } else {
+            let executing = self
+                .last_answer
+                .filter(|a| a.cycle == state.cycle)
+                .map_or([0.0, 0.0], |a| a.steering_rates_rad_s);
+            let predicted = self
+                .controller
+                .predict_next_interval(&state.state, &executing);
+            (state.cycle + 1, predicted)
+        };
         let decision = match (&tube, input_problem) {
             (Some(tube), None) => {
                 self.controller
-                    .cycle(state.cycle, &state.state, &tube.tube, tube.obstacle_present)
+                    .cycle(answer_cycle, &plan_from, &tube.tube, tube.obstacle_present)
             }
             (_, problem) => {
                 let reason = problem.unwrap_or_default();
@@ -207,7 +225,7 @@ impl Loop {
             header: self.commands.next_header(),
             source_state_sequence: state.header.sequence,
             source_state_stamp_ns: state.header.stamp_ns,
-            cycle: state.cycle,
+            cycle: answer_cycle,
             kind: decision.kind,
             steering_rates_rad_s: decision.rates,
             brake_request: decision.brake_request,
@@ -219,7 +237,7 @@ impl Loop {
                 header: self.plans.next_header(),
                 source_state_sequence: state.header.sequence,
                 source_state_stamp_ns: state.header.stamp_ns,
-                cycle: state.cycle,
+                cycle: answer_cycle,
                 kind: decision.kind,
                 controls_rad_s: plan.controls.clone(),
                 states: plan.states.clone(),
