@@ -90,6 +90,54 @@ impl MpcController {
         self.planner.set_max_solve_time(deadline);
     }
 
+    /// Whether a solve for `cycle` can warm-start from a verified plan of the
+    /// cycle before (a warm solve fits one cycle; a cold one may not).
+    pub fn has_warm_start_for(&self, cycle: u64) -> bool {
+        self.last_verified
+            .as_ref()
+            .is_some_and(|(_, from)| from + 1 == cycle)
+    }
+
+    /// The last verified plan's steering for `cycle`, if it still covers it,
+    /// and the cycle that plan was made for.
+    pub fn shifted_rates(&self, cycle: u64) -> Option<(SteeringRates, u64)> {
+        self.last_verified.as_ref().and_then(|(plan, from)| {
+            let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
+            plan.controls.get(age).map(|rates| (*rates, *from))
+        })
+    }
+
+    /// What to command for `cycle` while the solve runs for the one after:
+    /// the last verified plan shifted if it covers it, else the fallback
+    /// (steer back, brake). Returns the kind, the rates and the brake request.
+    pub fn bridge(
+        &self,
+        cycle: u64,
+        state: &StateVector,
+        tube: &DrivableTube,
+    ) -> (CommandKind, SteeringRates, bool) {
+        match self.shifted_rates(cycle) {
+            Some((rates, _)) => (CommandKind::Shifted, rates, false),
+            None => (
+                CommandKind::Fallback,
+                self.fallback_rates(state, tube),
+                true,
+            ),
+        }
+    }
+
+    /// Whether this cycle would start (or continue) the manoeuvre.
+    pub fn would_plan(&self, obstacle_present: bool) -> bool {
+        self.triggered || obstacle_present
+    }
+
+    /// The fallback's steering: back towards steady cornering in the target
+    /// lane, rate-limited ("hold the lane"), rather than freezing a steering
+    /// angle that may be mid-manoeuvre.
+    pub fn fallback_rates(&self, state: &StateVector, tube: &DrivableTube) -> SteeringRates {
+        self.planner.steer_back_guess(state, tube)[0]
+    }
+
     /// One planning cycle.
     pub fn cycle(
         &mut self,
@@ -116,13 +164,31 @@ impl MpcController {
         }
         self.triggered = true;
         // Warm-start only from the previous cycle's plan (its shift
-        // matches): the verified one, else the iterate the deadline cut.
-        let warm = [&self.last_verified, &self.last_iterate]
-            .into_iter()
-            .flatten()
-            .find(|(_, c)| c + 1 == cycle)
-            .map(|(plan, _)| plan);
-        let result = self.planner.solve(state, tube, warm);
+        // matches). From the iterate the deadline cut, only its controls
+        // (shifted) are the guess of a cold solve: its multipliers belong to
+        // an unfinished barrier problem and mislead a warm start.
+        fn previous(slot: &Option<(Plan, u64)>, cycle: u64) -> Option<&Plan> {
+            slot.as_ref()
+                .filter(|(_, c)| c + 1 == cycle)
+                .map(|(plan, _)| plan)
+        }
+        // An iterate may be two cycles old (planning two ahead): shift it by its age.
+        let iterate = self.last_iterate.as_ref().and_then(|(plan, from)| {
+            let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
+            (1..plan.controls.len())
+                .contains(&age)
+                .then_some((plan, age))
+        });
+        let result = match (previous(&self.last_verified, cycle), iterate) {
+            (Some(verified), _) => self.planner.solve(state, tube, Some(verified)),
+            (None, Some((iterate, age))) => {
+                let mut guess = iterate.controls[age..].to_vec();
+                let last = *iterate.controls.last().expect("a plan has controls");
+                guess.resize(iterate.controls.len(), last);
+                self.planner.solve_from_guess(state, tube, &guess)
+            }
+            (None, None) => self.planner.solve(state, tube, None),
+        };
         self.last_iterate = None;
         match result {
             Ok(plan) => {
@@ -157,20 +223,18 @@ impl MpcController {
                     decision.status = "invalid_input".into();
                 }
                 decision.failure = Some(error.to_string());
-                // The previous plan's interval for this cycle, if it still covers it.
-                let shifted = self.last_verified.as_ref().and_then(|(plan, from)| {
-                    let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
-                    plan.controls.get(age).map(|rates| (*rates, *from))
-                });
-                match shifted {
+                match self.shifted_rates(cycle) {
                     Some((rates, from)) => {
                         decision.kind = CommandKind::Shifted;
                         decision.rates = rates;
                         decision.source_plan_cycle = Some(from);
                     }
                     _ => {
+                        // Hold the lane: steer back towards steady cornering
+                        // (rate-limited) rather than freeze a steering angle
+                        // that may be mid-manoeuvre, and brake.
                         decision.kind = CommandKind::Fallback;
-                        decision.rates = [0.0, 0.0];
+                        decision.rates = self.fallback_rates(state, tube);
                         decision.brake_request = true;
                     }
                 }

@@ -144,7 +144,7 @@ impl Planner {
     /// steady start this is all zeros; from a car caught mid-manoeuvre (a
     /// restarted planner, a held steering angle) it keeps the guess's
     /// trajectory near the road instead of spinning it out of the tube.
-    fn steer_back_guess(&self, state: &StateVector, tube: &DrivableTube) -> Vec<SteeringRates> {
+    pub fn steer_back_guess(&self, state: &StateVector, tube: &DrivableTube) -> Vec<SteeringRates> {
         let mut guess = vec![[0.0, 0.0]; self.layout.intervals];
         let Ok(target) = steady_cornering(
             &self.options.params,

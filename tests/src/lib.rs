@@ -2,6 +2,7 @@
 //! them in a namespace of their own (so tests can run in parallel), and
 //! collects what they wrote. No stand-ins: real iceoryx2, real IPOPT.
 
+pub mod fault;
 pub mod netns;
 
 use std::path::{Path, PathBuf};

@@ -32,6 +32,7 @@ fn wait_for<M: wire::WireMessage>(receiver: &Receiver<M>, timeout: Duration) -> 
 
 #[test]
 fn planner_rejects_bad_bytes_and_keeps_planning() {
+    let mut row = cis_tests::fault::FaultRow::new("garbage, truncated, wrong-version bytes");
     let mut processes = Processes::new("badbytes");
     let mut command = processes.command("planner");
     command.args(["--lockstep", "--audit", "audit.jsonl"]);
@@ -87,11 +88,18 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
         log.contains("wire version"),
         "the version mismatch is named in the log:\n{log}"
     );
+    row.behaviour = format!(
+        "{} malformed messages rejected with typed errors (versions named), counted in the audit; the valid state got a verified plan",
+        audit.rejected_messages
+    );
+    row.recovery_cycles = Some(1);
+    row.messages_lost = Some(0);
     processes.stop();
 }
 
 #[test]
 fn a_stale_state_gives_the_flagged_fallback() {
+    let mut row = cis_tests::fault::FaultRow::new("stale state (1 s old)");
     let mut processes = Processes::new("stalestate");
     let mut command = processes.command("planner");
     // Real-time planner (no lockstep): the state-age bound applies.
@@ -137,4 +145,7 @@ fn a_stale_state_gives_the_flagged_fallback() {
         log.contains("stale or missing input") && log.contains("ms old"),
         "the reason is logged:\n{log}"
     );
+    row.behaviour =
+        "flagged fallback (brake request, steering held), the state's age logged".into();
+    row.recovery_cycles = Some(1);
 }

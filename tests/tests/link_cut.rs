@@ -10,6 +10,7 @@ use cis_tests::{bin_dir, Processes};
 
 #[test]
 fn a_two_second_link_cut_leaves_the_local_loop_alone() {
+    let mut row = cis_tests::fault::FaultRow::new("network cut 2 s between the hosts");
     let hosts = NamespacePair::new("c", 96);
     let mut processes = Processes::new("linkcut");
     let endpoint_a = format!("tcp/{}:7447", hosts.address_a);
@@ -104,6 +105,10 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
         lost > 0 || worst_hop_us > 1e6,
         "the cut left no trace: lost {lost}, p99 hop {worst_hop_us} us"
     );
+    row.behaviour = format!(
+        "local loop: 61/61 cycles verified, on time; monitor reconnected by itself, received {received}, reported {lost} lost from the sequence numbers"
+    );
+    row.messages_lost = Some(lost);
     println!(
         "link cut 2 s: monitor received {received} of 61 cycles, {lost} reported lost; summary {}",
         summary["summary"]

@@ -86,6 +86,7 @@ fn injected_commands_seen(acl: bool, tag: &str, subnet: u8) -> usize {
 
 #[test]
 fn acl_keeps_remote_commands_out_of_the_vehicle() {
+    let mut row = cis_tests::fault::FaultRow::new("remote command injection over Zenoh");
     let open = injected_commands_seen(false, "o", 93);
     assert!(
         open > 0,
@@ -96,4 +97,6 @@ fn acl_keeps_remote_commands_out_of_the_vehicle() {
         guarded, 0,
         "under the ACL no injected command reaches the vehicle"
     );
+    row.behaviour =
+        format!("without the ACL {open} injected commands reach the bus (control); with it, 0");
 }

@@ -5,10 +5,12 @@
 use std::process::Stdio;
 use std::time::Duration;
 
+use cis_tests::fault::FaultRow;
 use cis_tests::Processes;
 
 #[test]
 fn planner_killed_and_restarted_resumes_with_verified_plans() {
+    let mut row = FaultRow::new("kill -9 planner, lockstep");
     let mut processes = Processes::new("restart");
     let mut command = processes.command("perception-stub");
     processes.spawn("perception", command);
@@ -62,6 +64,11 @@ fn planner_killed_and_restarted_resumes_with_verified_plans() {
         "restart resumed at cycle {first_cycle_after}"
     );
     assert!(stdout.contains("INSIDE the tube"), "{stdout}");
+    row.behaviour = format!(
+        "sim waited (re-sending its state); restarted planner planned cycles {first_cycle_after}..; car inside the tube"
+    );
+    row.recovery_cycles = Some(1);
+    row.messages_lost = Some(0);
     // The restarted planner is a new publisher: the sim drops none of its commands.
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
@@ -86,6 +93,7 @@ fn wait_for_lines(path: &std::path::Path, lines: usize) {
 
 #[test]
 fn sim_killed_and_restarted_starts_a_new_run_that_the_planner_follows() {
+    let mut row = FaultRow::new("kill -9 vehicle-sim, lockstep");
     let mut processes = Processes::new("simrestart");
     processes.spawn("perception", processes.command("perception-stub"));
     let mut command = processes.command("planner");
@@ -132,10 +140,13 @@ fn sim_killed_and_restarted_starts_a_new_run_that_the_planner_follows() {
     assert!(processes
         .read("planner.log")
         .contains("new state publisher"));
+    row.behaviour = "planner saw a new state publisher, dropped the old run's plan and followed the new run from its cycle 0 with verified plans".into();
+    row.recovery_cycles = Some(1);
 }
 
 #[test]
 fn perception_killed_and_restarted_resumes_the_run() {
+    let mut row = FaultRow::new("kill -9 perception-stub, lockstep");
     let mut processes = Processes::new("perceptionrestart");
     processes.spawn("perception", processes.command("perception-stub"));
     let mut command = processes.command("planner");
@@ -165,4 +176,8 @@ fn perception_killed_and_restarted_resumes_the_run() {
         lines.iter().all(|l| l["kind"] == "plan"),
         "every cycle, before and after the restart, is a verified plan"
     );
+    row.behaviour =
+        "the lockstep planner waited for the cycle's tube; all 31 cycles verified plans".into();
+    row.recovery_cycles = Some(1);
+    row.messages_lost = Some(0);
 }

@@ -108,6 +108,7 @@ fn inside_lane_change_is_harder_than_outside() {
 
 #[test]
 fn an_obstacle_too_close_is_infeasible_not_a_plan() {
+    let mut row = cis_tests::fault::FaultRow::new("infeasible scenario (obstacle 12 m)");
     match plan(
         PlannerOptions::default(),
         RoadSpec {
@@ -124,6 +125,30 @@ fn an_obstacle_too_close_is_infeasible_not_a_plan() {
         }) => {
             assert!(!rejected.verdict.feasible);
             assert!(reason.contains("verifier"), "{reason}");
+            // In the MPC loop, with the real-time deadline: the fallback in
+            // the same cycle, never the rejected plan.
+            let spec = RoadSpec {
+                obstacle_m: 12.0,
+                ..RoadSpec::default()
+            };
+            let close = scenario(spec);
+            let options = PlannerOptions {
+                max_solve_time: Some(std::time::Duration::from_millis(80)),
+                ..PlannerOptions::default()
+            };
+            let mut mpc = cis_planner::mpc::MpcController::new(Planner::new(options).unwrap());
+            let started = std::time::Instant::now();
+            let decision = mpc.cycle(0, &close.initial_state, &close.tube, true);
+            let cycle_ms = started.elapsed().as_secs_f64() * 1e3;
+            assert_eq!(decision.kind, cis_core::wire::CommandKind::Fallback);
+            assert!(decision.brake_request && decision.plan.is_none());
+            row.behaviour = format!(
+                "no plan: the MPC commands the flagged fallback in the same cycle ({cycle_ms:.0} ms with the 80 ms deadline, IPOPT {}); without a deadline IPOPT gives up after {} iterations, {:.0} ms, and the verifier rejects its point ({reason})",
+                decision.status,
+                rejected.info.iterations,
+                rejected.info.solve_time_s * 1e3
+            );
+            row.recovery_cycles = Some(1);
         }
         Err(other) => panic!("expected infeasibility, got {other}"),
     }

@@ -192,7 +192,12 @@ impl Sim {
                     "commands are stale: holding the steering angles (flagged in the state)"
                 );
             } else {
-                tracing::info!(cycle = self.cycle(), "commands resumed");
+                // A warning too: it closes the fault the first one opened.
+                tracing::warn!(
+                    cycle = self.cycle(),
+                    held_total_s = self.stale_ticks as f64 * STATE_PERIOD_S,
+                    "commands resumed"
+                );
             }
             self.was_stale = stale;
         }

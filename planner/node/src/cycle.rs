@@ -14,6 +14,13 @@ use tracing::field::Empty;
 
 use crate::Args;
 
+/// One planning cycle (a control interval).
+const CYCLE: Duration = Duration::from_millis(100);
+
+/// How long a real-time cycle waits for its own tube before planning with
+/// the previous one (or the fallback, if there is none), ns.
+const REAL_TIME_TUBE_WAIT_NS: u64 = 15_000_000;
+
 pub struct Loop {
     lockstep: bool,
     max_state_age_ns: u64,
@@ -111,6 +118,11 @@ impl Loop {
                 self.pending = None;
                 return Ok(());
             }
+            if state.cycle == answered && !self.lockstep {
+                // Answered already, two ahead (see `run_cycle`).
+                self.pending = None;
+                return Ok(());
+            }
             if state.cycle == answered {
                 // The sim repeated the cycle's state: repeat the answer.
                 self.pending = None;
@@ -124,8 +136,15 @@ impl Loop {
                     .map_err(|e| e.to_string());
             }
         }
-        if self.lockstep && self.tube.as_ref().is_none_or(|t| t.cycle < state.cycle) {
-            return Ok(()); // wait for this cycle's tube
+        let tube_behind = self.tube.as_ref().is_none_or(|t| t.cycle < state.cycle);
+        if tube_behind {
+            // perception-stub answers each cycle-start state with its tube:
+            // wait for it (lockstep always; real time briefly, re-checked as
+            // the 100 Hz states wake the loop), then plan with what there is.
+            let waited_ns = monotonic_ns().saturating_sub(state.header.stamp_ns);
+            if self.lockstep || waited_ns < REAL_TIME_TUBE_WAIT_NS {
+                return Ok(());
+            }
         }
         self.pending = None;
         self.run_cycle(state)
@@ -146,6 +165,7 @@ impl Loop {
             command_to_apply_ns = state.command_latency_ns,
             dropped_stale_sequences = self.dropped,
             rejected_messages = self.rejected,
+            planned_ahead = u64::from(!self.lockstep),
         );
         let entered = span.enter();
         let take = tracing::info_span!("take").entered();
@@ -173,7 +193,7 @@ impl Loop {
         // one interval after this state: plan from where the car will be
         // then, under the command it is executing now. (In lockstep the sim
         // waits, so the command answers this cycle.)
-        let (answer_cycle, plan_from) = if self.lockstep {
+        let (mut answer_cycle, mut plan_from) = if self.lockstep {
             (state.cycle, state.state)
         } else {
             let executing = self
@@ -185,6 +205,31 @@ impl Loop {
                 .predict_next_interval(&state.state, &executing);
             (state.cycle + 1, predicted)
         };
+        let mut deadline = self.deadline;
+        if let (Some(t), None, false) = (&tube, &input_problem, self.lockstep) {
+            if self.controller.would_plan(t.obstacle_present)
+                && !self.controller.has_warm_start_for(answer_cycle)
+            {
+                // No verified plan to warm-start from: a cold solve needs
+                // more than one cycle's deadline. Command the next cycle now
+                // (the old plan shifted, else the fallback), and plan the
+                // one after, from where that command will have taken the
+                // car, with one more cycle of time.
+                let (kind, bridge, brake) =
+                    self.controller.bridge(answer_cycle, &plan_from, &t.tube);
+                self.send_command(&state, answer_cycle, kind, bridge, brake)?;
+                tracing::warn!(
+                    cycle = state.cycle,
+                    bridge = ?kind,
+                    "no verified plan to warm-start from: bridging the next cycle, planning the one after"
+                );
+                plan_from = self.controller.predict_next_interval(&plan_from, &bridge);
+                answer_cycle += 1;
+                deadline = deadline.map(|d| d + CYCLE);
+                span.record("planned_ahead", 2u64);
+            }
+        }
+        self.controller.set_deadline(deadline);
         let decision = match (&tube, input_problem) {
             (Some(tube), None) => {
                 self.controller
@@ -221,16 +266,13 @@ impl Loop {
         }
 
         let publish = tracing::info_span!("publish").entered();
-        let command = CommandMsg {
-            header: self.commands.next_header(),
-            source_state_sequence: state.header.sequence,
-            source_state_stamp_ns: state.header.stamp_ns,
-            cycle: answer_cycle,
-            kind: decision.kind,
-            steering_rates_rad_s: decision.rates,
-            brake_request: decision.brake_request,
-        };
-        self.commands.send(&command).map_err(|e| e.to_string())?;
+        let command = self.send_command(
+            &state,
+            answer_cycle,
+            decision.kind,
+            decision.rates,
+            decision.brake_request,
+        )?;
         let published_ns = monotonic_ns();
         if let Some(plan) = &decision.plan {
             let message = PlanMsg {
@@ -252,8 +294,7 @@ impl Loop {
         let state_to_command_ns = published_ns.saturating_sub(state.header.stamp_ns);
         let within =
             |limit: Duration| published_ns.saturating_sub(taken_ns) <= limit.as_nanos() as u64;
-        let deadline_met =
-            decision.status != "deadline_exceeded" && self.deadline.is_none_or(within);
+        let deadline_met = decision.status != "deadline_exceeded" && deadline.is_none_or(within);
         span.record(
             "kind",
             format!("{:?}", decision.kind).to_lowercase().as_str(),
@@ -266,6 +307,27 @@ impl Loop {
         self.last_answer = Some(command);
         self.cycles += 1;
         self.publish_audit(&state, &decision)
+    }
+
+    fn send_command(
+        &mut self,
+        state: &StateMsg,
+        cycle: u64,
+        kind: CommandKind,
+        rates: cis_core::state::SteeringRates,
+        brake_request: bool,
+    ) -> Result<CommandMsg, String> {
+        let command = CommandMsg {
+            header: self.commands.next_header(),
+            source_state_sequence: state.header.sequence,
+            source_state_stamp_ns: state.header.stamp_ns,
+            cycle,
+            kind,
+            steering_rates_rad_s: rates,
+            brake_request,
+        };
+        self.commands.send(&command).map_err(|e| e.to_string())?;
+        Ok(command)
     }
 
     /// Publishes the record the audit layer wrote for the cycle that just closed.
