@@ -1,0 +1,14 @@
+//! Arbitrary bytes on `cis/command`: decoding never panics, and whatever
+//! decodes re-encodes to bytes that decode to the same message.
+#![no_main]
+
+use cis_core::wire::{decode, encode, CommandMsg};
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|bytes: &[u8]| {
+    if let Ok(message) = decode::<CommandMsg>(bytes) {
+        let again: CommandMsg = decode(&encode(&message)).expect("re-encoded bytes decode");
+        // NaN fields compare unequal to themselves; compare the encodings.
+        assert_eq!(encode(&again), encode(&message));
+    }
+});
