@@ -143,7 +143,7 @@ fn an_obstacle_too_close_is_infeasible_not_a_plan() {
             assert_eq!(decision.kind, cis_core::wire::CommandKind::Fallback);
             assert!(decision.brake_request && decision.plan.is_none());
             row.behaviour = format!(
-                "no plan: the MPC commands the flagged fallback in the same cycle ({cycle_ms:.0} ms with the 80 ms deadline, IPOPT {}); without a deadline IPOPT gives up after {} iterations, {:.0} ms, and the verifier rejects its point ({reason})",
+                "no plan: the MPC cycle that meets it commands the flagged fallback ({cycle_ms:.0} ms with the 80 ms deadline, IPOPT {}); without a deadline IPOPT gives up after {} iterations, {:.0} ms, and the verifier rejects its point ({reason})",
                 decision.status,
                 rejected.info.iterations,
                 rejected.info.solve_time_s * 1e3
