@@ -42,6 +42,25 @@ pub struct CycleDecision {
     pub failure: Option<String>,
 }
 
+impl CycleDecision {
+    /// The flagged fallback (brake request), with no solve behind it.
+    pub fn fallback(status: &str, reason: String, rates: SteeringRates) -> Self {
+        Self {
+            kind: CommandKind::Fallback,
+            rates,
+            brake_request: true,
+            plan: None,
+            source_plan_cycle: None,
+            status: status.into(),
+            iterations: 0,
+            build_s: 0.0,
+            solve_s: 0.0,
+            verify_s: 0.0,
+            failure: Some(reason),
+        }
+    }
+}
+
 /// Cycle-to-cycle state of the controller.
 pub struct MpcController {
     planner: Planner,

@@ -14,6 +14,14 @@ use tracing::field::Empty;
 
 use crate::Args;
 
+/// What a cycle plans for: the cycle its command is for, the state it
+/// plans from, and the solve's budget.
+struct Target {
+    cycle: u64,
+    from: cis_core::StateVector,
+    deadline: Option<Duration>,
+}
+
 /// One planning cycle (a control interval).
 const CYCLE: Duration = Duration::from_millis(100);
 
@@ -165,6 +173,7 @@ impl Loop {
             command_to_apply_ns = state.command_latency_ns,
             dropped_stale_sequences = self.dropped,
             rejected_messages = self.rejected,
+            // Cycles between the state and the command it gives.
             planned_ahead = u64::from(!self.lockstep),
         );
         let entered = span.enter();
@@ -189,46 +198,18 @@ impl Loop {
         };
         drop(take);
 
-        // In real time the command takes effect at the next cycle's start,
-        // one interval after this state: plan from where the car will be
-        // then, under the command it is executing now. (In lockstep the sim
-        // waits, so the command answers this cycle.)
-        let (mut answer_cycle, mut plan_from) = if self.lockstep {
-            (state.cycle, state.state)
-        } else {
-            let executing = self
-                .last_answer
-                .filter(|a| a.cycle == state.cycle)
-                .map_or([0.0, 0.0], |a| a.steering_rates_rad_s);
-            let predicted = self
-                .controller
-                .predict_next_interval(&state.state, &executing);
-            (state.cycle + 1, predicted)
+        let target = match (&tube, &input_problem) {
+            (Some(t), None) => self.target(&state, t)?,
+            _ => Target {
+                cycle: state.cycle + u64::from(!self.lockstep),
+                from: state.state,
+                deadline: self.deadline,
+            },
         };
-        let mut deadline = self.deadline;
-        if let (Some(t), None, false) = (&tube, &input_problem, self.lockstep) {
-            if self.controller.would_plan(t.obstacle_present)
-                && !self.controller.has_warm_start_for(answer_cycle)
-            {
-                // No verified plan to warm-start from: a cold solve needs
-                // more than one cycle's deadline. Command the next cycle now
-                // (the old plan shifted, else the fallback), and plan the
-                // one after, from where that command will have taken the
-                // car, with one more cycle of time.
-                let (kind, bridge, brake) =
-                    self.controller.bridge(answer_cycle, &plan_from, &t.tube);
-                self.send_command(&state, answer_cycle, kind, bridge, brake)?;
-                tracing::warn!(
-                    cycle = state.cycle,
-                    bridge = ?kind,
-                    "no verified plan to warm-start from: bridging the next cycle, planning the one after"
-                );
-                plan_from = self.controller.predict_next_interval(&plan_from, &bridge);
-                answer_cycle += 1;
-                deadline = deadline.map(|d| d + CYCLE);
-                span.record("planned_ahead", 2u64);
-            }
+        if target.cycle > state.cycle + 1 {
+            span.record("planned_ahead", target.cycle - state.cycle);
         }
+        let (answer_cycle, plan_from, deadline) = (target.cycle, target.from, target.deadline);
         self.controller.set_deadline(deadline);
         let decision = match (&tube, input_problem) {
             (Some(tube), None) => {
@@ -238,19 +219,8 @@ impl Loop {
             (_, problem) => {
                 let reason = problem.unwrap_or_default();
                 tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane, brake)");
-                cis_planner::mpc::CycleDecision {
-                    kind: CommandKind::Fallback,
-                    rates: [0.0, 0.0],
-                    brake_request: true,
-                    plan: None,
-                    source_plan_cycle: None,
-                    status: "stale_input".into(),
-                    iterations: 0,
-                    build_s: 0.0,
-                    solve_s: 0.0,
-                    verify_s: 0.0,
-                    failure: Some(reason),
-                }
+                // No trustworthy state or tube to steer back by: hold the wheel.
+                cis_planner::mpc::CycleDecision::fallback("stale_input", reason, [0.0, 0.0])
             }
         };
         if let Some(why) = &decision.failure {
@@ -307,6 +277,54 @@ impl Loop {
         self.last_answer = Some(command);
         self.cycles += 1;
         self.publish_audit(&state, &decision)
+    }
+
+    /// Which cycle this state's command is for, planned from which state,
+    /// with which solve budget. In real time a command takes effect at the
+    /// next cycle's start, one interval after the state: plan from where the
+    /// car will be then, under the command it executes now. With no verified
+    /// plan to warm-start from, a cold solve needs more than one cycle:
+    /// command the next cycle at once (the old plan shifted, else the
+    /// fallback) and plan the one after, from where that command takes the
+    /// car, with one more cycle of time. Lockstep answers this cycle: the
+    /// sim waits.
+    fn target(&mut self, state: &StateMsg, tube: &TubeMsg) -> Result<Target, String> {
+        if self.lockstep {
+            return Ok(Target {
+                cycle: state.cycle,
+                from: state.state,
+                deadline: self.deadline,
+            });
+        }
+        let executing = self
+            .last_answer
+            .filter(|a| a.cycle == state.cycle)
+            .map_or([0.0, 0.0], |a| a.steering_rates_rad_s);
+        let next = state.cycle + 1;
+        let predicted = self
+            .controller
+            .predict_next_interval(&state.state, &executing);
+        if !self.controller.would_plan(tube.obstacle_present)
+            || self.controller.has_warm_start_for(next)
+        {
+            return Ok(Target {
+                cycle: next,
+                from: predicted,
+                deadline: self.deadline,
+            });
+        }
+        let (kind, bridge, brake) = self.controller.bridge(next, &predicted, &tube.tube);
+        self.send_command(state, next, kind, bridge, brake)?;
+        tracing::warn!(
+            cycle = state.cycle,
+            bridge = ?kind,
+            "no verified plan to warm-start from: bridging the next cycle, planning the one after"
+        );
+        Ok(Target {
+            cycle: next + 1,
+            from: self.controller.predict_next_interval(&predicted, &bridge),
+            deadline: self.deadline.map(|d| d + CYCLE),
+        })
     }
 
     fn send_command(
