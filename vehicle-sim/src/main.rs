@@ -103,6 +103,9 @@ fn main() -> ExitCode {
 
 const STATE_PERIOD_S: f64 = 0.01;
 const STATES_PER_CYCLE: u64 = 10;
+/// The planner plans at most two cycles ahead; more is a wrong or hostile
+/// command, not a plan.
+const MAX_CYCLES_AHEAD: u64 = 5;
 
 struct Sim {
     plant: Plant,
@@ -114,9 +117,11 @@ struct Sim {
     kinds: std::collections::BTreeMap<&'static str, u64>,
     brake_requests: u64,
     late_commands: u64,
-    /// Real time: a command computed ahead for a later cycle, applied when
-    /// that cycle starts.
-    pending_command: Option<CommandMsg>,
+    /// Real time: commands computed ahead for later cycles (the planner may
+    /// bridge one cycle and plan the next), each applied when its cycle starts.
+    pending_commands: std::collections::BTreeMap<u64, CommandMsg>,
+    /// Commands for a cycle too far ahead to be a real plan (dropped).
+    far_ahead_commands: u64,
     /// 10 ms ticks spent holding the steering because commands went stale.
     stale_ticks: u64,
     was_stale: bool,
@@ -176,8 +181,10 @@ impl Sim {
         self.plant.advance(STATE_PERIOD_S);
         self.step += 1;
         if self.step % STATES_PER_CYCLE == 0 {
-            if let Some(command) = self.pending_command.filter(|c| c.cycle == self.cycle()) {
-                self.pending_command = None;
+            let cycle = self.cycle();
+            // Anything older was superseded before its cycle came.
+            self.pending_commands.retain(|&c, _| c >= cycle);
+            if let Some(command) = self.pending_commands.remove(&cycle) {
                 self.apply(command);
             }
         }
@@ -276,7 +283,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         kinds: Default::default(),
         brake_requests: 0,
         late_commands: 0,
-        pending_command: None,
+        pending_commands: Default::default(),
+        far_ahead_commands: 0,
         stale_ticks: 0,
         was_stale: false,
     };
@@ -347,10 +355,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                             sim_cycle = sim.cycle(),
                             "dropped a late command"
                         );
+                    } else if command.cycle > sim.cycle() + MAX_CYCLES_AHEAD {
+                        sim.far_ahead_commands += 1;
+                        tracing::warn!(
+                            command_cycle = command.cycle,
+                            sim_cycle = sim.cycle(),
+                            "dropped a command for a cycle too far ahead"
+                        );
                     } else if command.cycle > sim.cycle() {
                         // Planned ahead (the planner compensates its own
-                        // delay): takes effect when its cycle starts.
-                        sim.pending_command = Some(command);
+                        // delay): takes effect when its cycle starts; a newer
+                        // command for the same cycle replaces it.
+                        sim.pending_commands.insert(command.cycle, command);
                     } else {
                         sim.apply(command);
                     }
@@ -389,6 +405,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     }
     if sim.late_commands > 0 {
         sim.kinds.insert("late_dropped", sim.late_commands);
+    }
+    if sim.far_ahead_commands > 0 {
+        sim.kinds.insert("far_ahead_dropped", sim.far_ahead_commands);
     }
     let verdict = report::finish(
         &args.out,
