@@ -4,3 +4,4 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod plant;
+pub mod schedule;

@@ -16,6 +16,7 @@ use cis_transport::{monotonic_ns, services, Receiver, Sender};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
 use vehicle_sim::plant::{Plant, PlantSettings};
+use vehicle_sim::schedule::{Arrival, CommandSchedule};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum CurveTurn {
@@ -103,9 +104,6 @@ fn main() -> ExitCode {
 
 const STATE_PERIOD_S: f64 = 0.01;
 const STATES_PER_CYCLE: u64 = 10;
-/// The planner plans at most two cycles ahead; more is a wrong or hostile
-/// command, not a plan.
-const MAX_CYCLES_AHEAD: u64 = 5;
 
 struct Sim {
     plant: Plant,
@@ -117,9 +115,8 @@ struct Sim {
     kinds: std::collections::BTreeMap<&'static str, u64>,
     brake_requests: u64,
     late_commands: u64,
-    /// Real time: commands computed ahead for later cycles (the planner may
-    /// bridge one cycle and plan the next), each applied when its cycle starts.
-    pending_commands: std::collections::BTreeMap<u64, CommandMsg>,
+    /// Real time: commands computed ahead, each applied when its cycle starts.
+    schedule: CommandSchedule,
     /// Commands for a cycle too far ahead to be a real plan (dropped).
     far_ahead_commands: u64,
     /// 10 ms ticks spent holding the steering because commands went stale.
@@ -181,10 +178,7 @@ impl Sim {
         self.plant.advance(STATE_PERIOD_S);
         self.step += 1;
         if self.step % STATES_PER_CYCLE == 0 {
-            let cycle = self.cycle();
-            // Anything older was superseded before its cycle came.
-            self.pending_commands.retain(|&c, _| c >= cycle);
-            if let Some(command) = self.pending_commands.remove(&cycle) {
+            if let Some(command) = self.schedule.start_cycle(self.cycle()) {
                 self.apply(command);
             }
         }
@@ -283,7 +277,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         kinds: Default::default(),
         brake_requests: 0,
         late_commands: 0,
-        pending_commands: Default::default(),
+        schedule: CommandSchedule::default(),
         far_ahead_commands: 0,
         stale_ticks: 0,
         was_stale: false,
@@ -346,29 +340,29 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                             }
                             waiting_since_step = Some(sim.step);
                         }
-                    } else if command.cycle < sim.cycle() {
-                        // Computed for a cycle that is over: applying it now
-                        // would steer the wrong interval. Keep the hold.
-                        sim.late_commands += 1;
-                        tracing::warn!(
-                            command_cycle = command.cycle,
-                            sim_cycle = sim.cycle(),
-                            "dropped a late command"
-                        );
-                    } else if command.cycle > sim.cycle() + MAX_CYCLES_AHEAD {
-                        sim.far_ahead_commands += 1;
-                        tracing::warn!(
-                            command_cycle = command.cycle,
-                            sim_cycle = sim.cycle(),
-                            "dropped a command for a cycle too far ahead"
-                        );
-                    } else if command.cycle > sim.cycle() {
-                        // Planned ahead (the planner compensates its own
-                        // delay): takes effect when its cycle starts; a newer
-                        // command for the same cycle replaces it.
-                        sim.pending_commands.insert(command.cycle, command);
                     } else {
-                        sim.apply(command);
+                        let running = sim.cycle();
+                        match sim.schedule.arrive(command, running) {
+                            Arrival::ApplyNow => sim.apply(command),
+                            Arrival::Pending => {}
+                            Arrival::Late => {
+                                // Keep the hold: it would steer the wrong interval.
+                                sim.late_commands += 1;
+                                tracing::warn!(
+                                    command_cycle = command.cycle,
+                                    sim_cycle = running,
+                                    "dropped a late command"
+                                );
+                            }
+                            Arrival::TooFarAhead => {
+                                sim.far_ahead_commands += 1;
+                                tracing::warn!(
+                                    command_cycle = command.cycle,
+                                    sim_cycle = running,
+                                    "dropped a command for a cycle too far ahead"
+                                );
+                            }
+                        }
                     }
                 }
             }
@@ -407,7 +401,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         sim.kinds.insert("late_dropped", sim.late_commands);
     }
     if sim.far_ahead_commands > 0 {
-        sim.kinds.insert("far_ahead_dropped", sim.far_ahead_commands);
+        sim.kinds
+            .insert("far_ahead_dropped", sim.far_ahead_commands);
     }
     let verdict = report::finish(
         &args.out,
