@@ -11,6 +11,24 @@ use cis_tests::Processes;
 use cis_transport::{services, Receiver, Sender};
 use iceoryx2::prelude::*;
 
+/// Waits (event-woken, bounded) for a message on `receiver` that `wanted` accepts.
+fn wait_until<M: wire::WireMessage>(
+    receiver: &Receiver<M>,
+    timeout: Duration,
+    wanted: impl Fn(&M) -> bool,
+) -> Option<M> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match wait_for(receiver, left) {
+            Some(m) if wanted(&m) => return Some(m),
+            Some(_) => continue,
+            None => return None,
+        }
+    }
+    None
+}
+
 /// Waits (event-woken, bounded) for the first message on `receiver`.
 fn wait_for<M: wire::WireMessage>(receiver: &Receiver<M>, timeout: Duration) -> Option<M> {
     let waitset = WaitSetBuilder::new().create::<ipc::Service>().unwrap();
@@ -88,9 +106,57 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
         log.contains("wire version"),
         "the version mismatch is named in the log:\n{log}"
     );
+
+    // A state from the past and a repeated one (after an accepted state in
+    // mid-cycle): dropped and counted; the next valid state (cycle 1) is
+    // answered, and its audit carries the count. (Sequence 0 would be a
+    // restart, not a reversal.)
+    let mid = StateMsg {
+        header: wire::Header {
+            sequence: state.header.sequence + 2,
+            ..state.header
+        },
+        cycle_start: false,
+        sim_time_ns: 10_000_000,
+        ..state
+    };
+    states.send(&mid).unwrap();
+    let backwards = StateMsg {
+        header: wire::Header {
+            sequence: mid.header.sequence - 1,
+            ..mid.header
+        },
+        ..mid
+    };
+    states.send(&backwards).unwrap();
+    states.send(&mid).unwrap();
+    let next = StateMsg {
+        header: wire::Header {
+            sequence: mid.header.sequence + 1,
+            ..states.next_header()
+        },
+        cycle: 1,
+        cycle_start: true,
+        sim_time_ns: 100_000_000,
+        state: answer_state(&state),
+        ..state
+    };
+    // (Lockstep plans each cycle with that cycle's tube.)
+    tubes
+        .send(&TubeMsg {
+            header: tubes.next_header(),
+            cycle: 1,
+            ..tube.clone()
+        })
+        .unwrap();
+    states.send(&next).unwrap();
+    let audit_1 = wait_until(&audits, Duration::from_secs(20), |a| a.cycle == 1)
+        .expect("an audit record for cycle 1");
+    assert_eq!(audit_1.dropped_stale_sequences, 2, "{audit_1:?}");
+    assert_eq!(audit_1.kind, CommandKind::Plan, "{audit_1:?}");
     row.behaviour = format!(
-        "{} malformed messages rejected with typed errors (versions named), counted in the audit; the valid state got a verified plan",
-        audit.rejected_messages
+        "{} malformed messages rejected with typed errors (versions named), counted in the audit; a repeated and a backwards state dropped ({} counted in the audit); every valid state got a verified plan",
+        audit.rejected_messages, audit_1.dropped_stale_sequences
     );
     row.recovery_cycles = Some(1);
     row.messages_lost = Some(0);
@@ -147,5 +213,65 @@ fn a_stale_state_gives_the_flagged_fallback() {
     );
     row.behaviour =
         "flagged fallback (brake request, steering held), the state's age logged".into();
+    row.recovery_cycles = Some(1);
+}
+
+/// Where the seed plan takes the car in one interval: a state the planner can
+/// plan from at cycle 1 (the sim's own state there).
+fn answer_state(state: &StateMsg) -> cis_core::StateVector {
+    let params = VehicleParams::default();
+    (0..10).fold(state.state, |x, _| {
+        cis_core::rk4::step(&params, &x, &[0.0, 0.0], 0.01)
+    })
+}
+
+#[test]
+fn a_stale_tube_gives_the_flagged_fallback() {
+    let mut row = cis_tests::fault::FaultRow::new("stale tube (1 s old)");
+    let mut processes = Processes::new("staletube");
+    let mut command = processes.command("planner");
+    // Real-time planner (no lockstep): the tube-age bound applies.
+    command.args(["--max-tube-age", "250", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", command);
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
+    let node = cis_transport::create_node("stale-tube-test").unwrap();
+    let mut states: Sender<StateMsg> = Sender::new(&node, services::STATE, 83).unwrap();
+    let mut tubes: Sender<TubeMsg> = Sender::new(&node, services::TUBE, 84).unwrap();
+    let commands: Receiver<CommandMsg> = Receiver::new(&node, services::COMMAND).unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+
+    let scenario = generate(&RoadSpec::default(), &VehicleParams::default()).unwrap();
+    let mut tube_header = tubes.next_header();
+    tube_header.stamp_ns -= 1_000_000_000; // made a second ago
+    tubes
+        .send(&TubeMsg {
+            header: tube_header,
+            tube: scenario.tube,
+            obstacle_present: true,
+            cycle: 0,
+        })
+        .unwrap();
+    let state = StateMsg {
+        header: states.next_header(),
+        sim_time_ns: 0,
+        state: scenario.initial_state,
+        cycle_start: true,
+        cycle: 0,
+        applied_command: None,
+        command_stale: false,
+        clamped_commands: 0,
+        command_latency_ns: None,
+    };
+    states.send(&state).unwrap();
+    let answer = wait_for(&commands, Duration::from_secs(10)).expect("an answer");
+    assert_eq!(answer.kind, CommandKind::Fallback);
+    assert!(answer.brake_request);
+    processes.stop();
+    let log = processes.read("planner.log");
+    assert!(
+        log.contains("stale or missing input") && log.contains("tube") && log.contains("ms old"),
+        "the reason is logged:\n{log}"
+    );
+    row.behaviour = "flagged fallback (brake request), the tube's age logged".into();
     row.recovery_cycles = Some(1);
 }
