@@ -275,3 +275,59 @@ fn a_stale_tube_gives_the_flagged_fallback() {
     row.behaviour = "flagged fallback (brake request), the tube's age logged".into();
     row.recovery_cycles = Some(1);
 }
+
+#[test]
+fn the_sim_rejects_bad_command_bytes_and_applies_the_valid_ones() {
+    let mut row = cis_tests::fault::FaultRow::new("garbage bytes on the command topic (sim)");
+    let mut processes = Processes::new("badcommands");
+    let sim = processes
+        .command("vehicle-sim")
+        .args(["--lockstep", "--run", "0.2", "--out", "trajectory.json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start vehicle-sim");
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
+    let node = cis_transport::create_node("bad-commands-test").unwrap();
+    let mut commands: Sender<CommandMsg> = Sender::new(&node, services::COMMAND, 85).unwrap();
+    let states: Receiver<StateMsg> = Receiver::new(&node, services::STATE).unwrap();
+
+    // Play the planner for two lockstep cycles, garbage first each time.
+    for cycle in 0..2 {
+        let state = wait_until(&states, Duration::from_secs(20), |s| {
+            s.cycle == cycle && s.cycle_start
+        })
+        .expect("the sim's cycle-start state");
+        let good = CommandMsg {
+            header: commands.next_header(),
+            source_state_sequence: state.header.sequence,
+            source_state_stamp_ns: state.header.stamp_ns,
+            cycle,
+            kind: CommandKind::Plan,
+            steering_rates_rad_s: [0.01, 0.0],
+            brake_request: false,
+        };
+        let bytes = wire::encode(&good);
+        let mut wrong_version = good;
+        wrong_version.header.version += 1;
+        commands.send_raw(&[0x13, 0x37]).unwrap();
+        commands.send_raw(&bytes[..bytes.len() - 3]).unwrap();
+        commands.send_raw(&wire::encode(&wrong_version)).unwrap();
+        commands.send(&good).unwrap();
+    }
+    let output = sim.wait_with_output().expect("sim finished");
+    processes.stop();
+    let report: serde_json::Value =
+        serde_json::from_str(&processes.read("trajectory.json")).expect("sim report");
+    assert_eq!(report["rejected_messages"], 6, "{report}");
+    assert_eq!(report["commands"]["plan"], 2, "{report}");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("rejected a message"), "{stderr}");
+    assert!(stderr.contains("wire version"), "{stderr}");
+    row.behaviour = format!(
+        "{} malformed commands rejected with typed errors (logged, counted in the sim's report); both valid commands applied",
+        report["rejected_messages"]
+    );
+    row.recovery_cycles = Some(1);
+    row.messages_lost = Some(0);
+}

@@ -414,6 +414,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             brake_requests: sim.brake_requests,
             plant: sim.plant.counters,
             stale_command_s: sim.stale_ticks as f64 * STATE_PERIOD_S,
+            rejected_messages: commands.counters().rejected + tubes.counters().rejected,
+            dropped_sequences: commands.counters().out_of_order + tubes.counters().out_of_order,
         },
     )?;
     Ok(if verdict {

@@ -19,6 +19,10 @@ pub struct RunCounts {
     pub brake_requests: u64,
     pub plant: PlantCounters,
     pub stale_command_s: f64,
+    /// Malformed command and tube messages (typed decode errors, logged).
+    pub rejected_messages: u64,
+    /// Repeated or backwards sequence numbers, dropped.
+    pub dropped_sequences: u64,
 }
 
 /// Writes `out` (JSON) and a CSV beside it, prints the outcome, and returns
@@ -35,6 +39,8 @@ pub fn finish(
         brake_requests,
         plant: counters,
         stale_command_s,
+        rejected_messages,
+        dropped_sequences,
     } = counts;
     // Slips as the planner's model sees them (its parameters, not the plant's).
     let model = VehicleParams::default();
@@ -93,6 +99,8 @@ pub fn finish(
         "angle_limited_steps": counters.angle_limited_steps,
         "rejected_commands": counters.rejected_commands,
         "stale_command_s": stale_command_s,
+        "rejected_messages": rejected_messages,
+        "dropped_sequences": dropped_sequences,
         "plant": { "mu": settings.params.tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator_lag_s },
         "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
