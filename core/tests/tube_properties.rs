@@ -85,7 +85,8 @@ fn mutation() -> impl Strategy<Value = Mutation> {
 }
 
 fn apply(tube: &mut DrivableTube, m: &Mutation) {
-    let n = tube.left.len();
+    // Earlier mutations may leave the sides of different lengths (that is a
+    // case validation must catch): index each side by its own length.
     match *m {
         Mutation::Move {
             left,
@@ -98,9 +99,11 @@ fn apply(tube: &mut DrivableTube, m: &Mutation) {
             } else {
                 &mut tube.right
             };
-            let p = &mut side[index % n];
-            p[0] += dx;
-            p[1] += dy;
+            let n = side.len();
+            if let Some(p) = side.get_mut(index % n.max(1)) {
+                p[0] += dx;
+                p[1] += dy;
+            }
         }
         Mutation::Set { left, index, value } => {
             let side = if left {
@@ -108,17 +111,26 @@ fn apply(tube: &mut DrivableTube, m: &Mutation) {
             } else {
                 &mut tube.right
             };
-            side[index % n][index % 2] = value;
+            let n = side.len();
+            if let Some(p) = side.get_mut(index % n.max(1)) {
+                p[index % 2] = value;
+            }
         }
         Mutation::Remove { index } => {
-            tube.left.remove(index % n);
+            let n = tube.left.len();
+            if n > 0 {
+                tube.left.remove(index % n);
+            }
         }
         Mutation::Duplicate { index } => {
-            let i = index % n;
-            let p = tube.right[i];
-            tube.right.insert(i, p);
-            let q = tube.left[i];
-            tube.left.insert(i, q);
+            let n = tube.left.len().min(tube.right.len());
+            if n > 0 {
+                let i = index % n;
+                let p = tube.right[i];
+                tube.right.insert(i, p);
+                let q = tube.left[i];
+                tube.left.insert(i, q);
+            }
         }
         Mutation::Swap => std::mem::swap(&mut tube.left, &mut tube.right),
         Mutation::Truncate { keep } => {
