@@ -42,8 +42,17 @@ fn a_two_second_link_cut_leaves_the_local_loop_alone() {
     planner.args(["--lockstep", "--audit", "audit.jsonl"]);
     processes.spawn("planner", planner);
     let sim = in_a(&processes, "vehicle-sim")
-        // 6 s: the run goes on well after the link is back.
-        .args(["--lockstep", "--run", "6", "--out", "trajectory.json"])
+        // 6 s, paced to the wall clock (lockstep alone now runs the 61
+        // cycles in ~3 s, over before the link is back): the run goes on
+        // well after the link returns.
+        .args([
+            "--lockstep",
+            "--paced",
+            "--run",
+            "6",
+            "--out",
+            "trajectory.json",
+        ])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();

@@ -31,6 +31,11 @@ struct Args {
     /// Wait for the planner's command at every 100 ms cycle (deterministic).
     #[arg(long)]
     lockstep: bool,
+    /// With --lockstep: never run faster than real time (each 10 ms step
+    /// waits for a 10 ms tick), so a run lasts its wall-clock time while
+    /// staying deterministic. For tests of things that happen in wall time.
+    #[arg(long, requires = "lockstep")]
+    paced: bool,
     /// Simulated time to run, s.
     #[arg(long, value_name = "S", default_value_t = 3.0)]
     run: f64,
@@ -293,11 +298,12 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let tube_guard = waitset
         .attach_notification(tubes.listener())
         .map_err(|e| format!("{e:?}"))?;
-    let tick = if args.lockstep {
+    let tick = if args.lockstep && !args.paced {
         Duration::from_secs_f64(args.retransmit * 1e-3)
     } else {
         Duration::from_millis(10)
     };
+    let retransmit_ticks = ((args.retransmit / 10.0).round() as u64).max(1);
     let tick_guard = waitset
         .attach_interval(tick)
         .map_err(|e| format!("{e:?}"))?;
@@ -311,6 +317,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     let mut failure: Option<String> = None;
     let mut waiting_since_step = Some(0u64); // lockstep: waiting for this cycle's command
+    let mut paced_steps_left = 0u64; // paced lockstep: steps of this cycle still to run
+    let mut ticks_waiting = 0u64;
     let result = waitset.wait_and_process(|id| {
         let mut step_result = || -> Result<bool, String> {
             if id.has_event_from(&tube_guard) {
@@ -332,6 +340,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                         if waiting_since_step.is_some() && command.cycle == sim.cycle() {
                             sim.apply(command);
                             waiting_since_step = None;
+                            if args.paced {
+                                paced_steps_left = STATES_PER_CYCLE;
+                                continue;
+                            }
                             for _ in 0..STATES_PER_CYCLE {
                                 sim.advance()?;
                                 if sim.step >= run_steps {
@@ -367,10 +379,23 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                 }
             }
             if id.has_event_from(&tick_guard) {
-                if args.lockstep {
-                    if waiting_since_step.is_some() {
+                if args.lockstep && paced_steps_left > 0 {
+                    sim.advance()?;
+                    paced_steps_left -= 1;
+                    if sim.step >= run_steps {
+                        return Ok(true);
+                    }
+                    if paced_steps_left == 0 {
+                        waiting_since_step = Some(sim.step);
+                        ticks_waiting = 0;
+                    }
+                } else if args.lockstep {
+                    ticks_waiting += 1;
+                    let due = !args.paced || ticks_waiting >= retransmit_ticks;
+                    if waiting_since_step.is_some() && due {
                         // No command yet (a planner still starting, or busy): say it again.
                         sim.publish(false)?;
+                        ticks_waiting = 0;
                     }
                 } else {
                     sim.advance()?;
