@@ -112,9 +112,7 @@ impl MpcController {
     /// Whether a solve for `cycle` can warm-start from a verified plan of the
     /// cycle before (a warm solve fits one cycle; a cold one may not).
     pub fn has_warm_start_for(&self, cycle: u64) -> bool {
-        self.last_verified
-            .as_ref()
-            .is_some_and(|(_, from)| from + 1 == cycle)
+        previous(&self.last_verified, cycle).is_some()
     }
 
     /// The last verified plan's steering for `cycle`, if it still covers it,
@@ -186,11 +184,6 @@ impl MpcController {
         // matches). From the iterate the deadline cut, only its controls
         // (shifted) are the guess of a cold solve: its multipliers belong to
         // an unfinished barrier problem and mislead a warm start.
-        fn previous(slot: &Option<(Plan, u64)>, cycle: u64) -> Option<&Plan> {
-            slot.as_ref()
-                .filter(|(_, c)| c + 1 == cycle)
-                .map(|(plan, _)| plan)
-        }
         // An iterate may be two cycles old (planning two ahead): shift it by its age.
         let iterate = self.last_iterate.as_ref().and_then(|(plan, from)| {
             let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
@@ -201,9 +194,10 @@ impl MpcController {
         let result = match (previous(&self.last_verified, cycle), iterate) {
             (Some(verified), _) => self.planner.solve(state, tube, Some(verified)),
             (None, Some((iterate, age))) => {
+                // `age` is in 1..len, so the tail is not empty.
+                let n = iterate.controls.len();
                 let mut guess = iterate.controls[age..].to_vec();
-                let last = *iterate.controls.last().expect("a plan has controls");
-                guess.resize(iterate.controls.len(), last);
+                guess.resize(n, iterate.controls[n - 1]);
                 self.planner.solve_from_guess(state, tube, &guess)
             }
             (None, None) => self.planner.solve(state, tube, None),
@@ -223,25 +217,25 @@ impl MpcController {
                 decision.plan = Some(plan);
             }
             Err(error) => {
+                decision.failure = Some(error.to_string());
                 if let PlanError::Infeasible {
                     status,
                     iterations,
                     rejected,
                     ..
-                } = &error
+                } = error
                 {
-                    if *status == SolveStatus::DeadlineExceeded {
-                        self.last_iterate = Some(((**rejected).clone(), cycle));
-                    }
                     decision.status = status.to_string();
-                    decision.iterations = *iterations;
+                    decision.iterations = iterations;
                     decision.build_s = rejected.info.build_s;
                     decision.solve_s = rejected.info.solve_time_s;
                     decision.verify_s = rejected.info.verify_s;
+                    if status == SolveStatus::DeadlineExceeded {
+                        self.last_iterate = Some((*rejected, cycle));
+                    }
                 } else {
                     decision.status = "invalid_input".into();
                 }
-                decision.failure = Some(error.to_string());
                 match self.shifted_rates(cycle) {
                     Some((rates, from)) => {
                         decision.kind = CommandKind::Shifted;
@@ -261,4 +255,11 @@ impl MpcController {
         }
         decision
     }
+}
+
+/// The plan in `slot` if it was made for the cycle before `cycle`.
+fn previous(slot: &Option<(Plan, u64)>, cycle: u64) -> Option<&Plan> {
+    slot.as_ref()
+        .filter(|(_, from)| from + 1 == cycle)
+        .map(|(plan, _)| plan)
 }

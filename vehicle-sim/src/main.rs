@@ -357,21 +357,22 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                         match sim.schedule.arrive(command, running) {
                             Arrival::ApplyNow => sim.apply(command),
                             Arrival::Pending => {}
-                            Arrival::Late => {
-                                // Keep the hold: it would steer the wrong interval.
-                                sim.late_commands += 1;
+                            dropped @ (Arrival::Late | Arrival::TooFarAhead) => {
+                                // A late one would steer the wrong interval
+                                // (keep the hold); a far one is no plan.
+                                let (counter, what) = if dropped == Arrival::Late {
+                                    (&mut sim.late_commands, "a late command")
+                                } else {
+                                    (
+                                        &mut sim.far_ahead_commands,
+                                        "a command for a cycle too far ahead",
+                                    )
+                                };
+                                *counter += 1;
                                 tracing::warn!(
                                     command_cycle = command.cycle,
                                     sim_cycle = running,
-                                    "dropped a late command"
-                                );
-                            }
-                            Arrival::TooFarAhead => {
-                                sim.far_ahead_commands += 1;
-                                tracing::warn!(
-                                    command_cycle = command.cycle,
-                                    sim_cycle = running,
-                                    "dropped a command for a cycle too far ahead"
+                                    "dropped {what}"
                                 );
                             }
                         }
