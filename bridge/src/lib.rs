@@ -8,6 +8,7 @@
 //! (`application/json`) for clients in other languages.
 
 pub mod attachment;
+pub mod config;
 pub mod record;
 
 use cis_core::wire::WIRE_VERSION;
@@ -53,8 +54,7 @@ pub fn open_session(
     connect: &[String],
 ) -> Result<zenoh::Session, String> {
     let mut zconfig = match config {
-        Some(path) => zenoh::Config::from_file(path)
-            .map_err(|e| format!("zenoh config {}: {e}", path.display()))?,
+        Some(path) => config::load(path)?,
         None => zenoh::Config::default(),
     };
     let set = |zconfig: &mut zenoh::Config, path: &str, value: String| {

@@ -75,10 +75,34 @@ pub fn read_scenario(path: &Path) -> Result<ScenarioFile, ScenarioError> {
         path: display.clone(),
         source,
     })?;
-    toml::from_str(&text).map_err(|e| ScenarioError::Parse {
-        path: display,
-        message: e.to_string(),
+    serde_path_to_error::deserialize(toml::Deserializer::new(&text)).map_err(|e| {
+        let field = e.path().to_string();
+        let inner = e.into_inner();
+        let (line, column) = inner
+            .span()
+            .map(|span| line_and_column(&text, span.start))
+            .unwrap_or((0, 0));
+        ScenarioError::Parse {
+            path: display,
+            message: format!(
+                "line {line}, column {column}: field `{field}`: {}",
+                inner.message()
+            ),
+        }
     })
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
+    // Never slice inside a character: the file is outside data.
+    let end = (0..=offset.min(text.len()))
+        .rev()
+        .find(|&i| text.is_char_boundary(i))
+        .unwrap_or(0);
+    let before = &text[..end];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
 }
 
 /// How far the published tube reaches past the obstacle, m: the car re-plans
@@ -164,7 +188,10 @@ mod tests {
         .unwrap();
         let text = read_scenario(&path).unwrap_err().to_string();
         assert!(
-            text.contains("bad.toml") && text.contains("line 3") && text.contains("radius_m"),
+            text.contains("bad.toml")
+                && text.contains("line 3, column 12")
+                && text.contains("field `road.radius_m`")
+                && !text.contains('\n'),
             "{text}"
         );
         std::fs::write(

@@ -77,7 +77,6 @@ fn main() -> ExitCode {
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            tracing::error!("{message}");
             eprintln!("perception-stub: {message}");
             ExitCode::from(2)
         }

@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use cis_core::road::{generate, RoadSpec};
-use cis_core::wire::{self, AuditRecord, CommandKind, CommandMsg, StateMsg, TubeMsg};
+use cis_core::wire::{self, AuditRecord, CommandKind, CommandMsg, PlanMsg, StateMsg, TubeMsg};
 use cis_core::VehicleParams;
 use cis_tests::Processes;
 use cis_transport::{services, Receiver, Sender};
@@ -327,6 +327,136 @@ fn the_sim_rejects_bad_command_bytes_and_applies_the_valid_ones() {
     row.behaviour = format!(
         "{} malformed commands rejected with typed errors (logged, counted in the sim's report); both valid commands applied",
         report["rejected_messages"]
+    );
+    row.recovery_cycles = Some(1);
+    row.messages_lost = Some(0);
+}
+
+#[test]
+fn the_bridge_forwards_only_valid_plans_and_audits() {
+    let mut row =
+        cis_tests::fault::FaultRow::new("garbage bytes on the plan and audit topics (bridge)");
+    let mut processes = Processes::new("bridge-bad-bytes");
+    let endpoint = format!("tcp/127.0.0.1:{}", 20_000 + std::process::id() % 20_000);
+    let mut bridge = processes.command("bridge");
+    bridge.args(["--listen", &endpoint, "--json-mirror"]);
+    processes.spawn("bridge", bridge);
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
+    let monitor = processes
+        .command("cis-monitor")
+        .args([
+            "--connect",
+            &endpoint,
+            "--raw-json-mirror",
+            "--samples",
+            "2",
+        ])
+        .args(["--give-up-after", "30"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start cis-monitor");
+
+    let node = cis_transport::create_node("bridge-bad-bytes-test").unwrap();
+    let mut plans: Sender<PlanMsg> = Sender::new(&node, services::PLAN, 91).unwrap();
+    let mut audits: Sender<AuditRecord> = Sender::new(&node, services::AUDIT, 92).unwrap();
+    // Let the bridge open its ports and the monitor connect.
+    std::thread::sleep(Duration::from_millis(2000));
+
+    let plan = PlanMsg {
+        header: plans.next_header(),
+        source_state_sequence: 5,
+        source_state_stamp_ns: 1,
+        cycle: 7,
+        kind: CommandKind::Plan,
+        controls_rad_s: vec![[0.1, 0.0]; 30],
+        states: vec![
+            generate(&RoadSpec::default(), &VehicleParams::default())
+                .unwrap()
+                .initial_state;
+            301
+        ],
+        peak_slip_deg: 2.5,
+        solve_status: "succeeded".into(),
+        iterations: 12,
+        solve_ns: 1,
+    };
+    let good_plan = wire::encode(&plan);
+    let mut wrong_version = plan.clone();
+    wrong_version.header.version += 1;
+    plans.send_raw(&[0xde, 0xad, 0xbe, 0xef]).unwrap();
+    plans.send_raw(&good_plan[..good_plan.len() / 2]).unwrap();
+    plans.send_raw(&wire::encode(&wrong_version)).unwrap();
+    audits.send_raw(&[0xff; 64]).unwrap();
+    audits.send_raw(&[]).unwrap();
+    plans.send(&plan).unwrap();
+    let audit = AuditRecord {
+        header: audits.next_header(),
+        cycle: 7,
+        state_sequence: 5,
+        kind: CommandKind::Plan,
+        solve_status: "succeeded".into(),
+        iterations: 12,
+        take_ns: 1,
+        build_ns: 2,
+        solve_ns: 3,
+        verify_ns: 4,
+        publish_ns: 5,
+        cycle_ns: 6,
+        state_to_take_ns: 7,
+        state_to_command_ns: 8,
+        deadline_ns: 80_000_000,
+        deadline_met: true,
+        dropped_stale_sequences: 0,
+        rejected_messages: 0,
+        command_to_apply_ns: None,
+    };
+    audits.send(&audit).unwrap();
+
+    let output = monitor.wait_with_output().expect("monitor finished");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "monitor: {stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let samples: Vec<(&str, serde_json::Value)> = stdout
+        .lines()
+        .map(|line| {
+            let mut parts = line.splitn(3, '\t');
+            let key = parts.next().unwrap_or_default();
+            let payload = parts.nth(1).unwrap_or_default();
+            (
+                key,
+                serde_json::from_str(payload).unwrap_or_else(|e| panic!("{e}: {line}")),
+            )
+        })
+        .collect();
+    assert_eq!(samples.len(), 2, "{stdout}");
+    assert!(
+        samples.iter().all(|(_, value)| value["cycle"] == 7),
+        "{stdout}"
+    );
+    assert!(
+        samples.iter().any(|(key, _)| key.ends_with("json/plan")),
+        "{stdout}"
+    );
+    assert!(
+        samples.iter().any(|(key, _)| key.ends_with("json/audit")),
+        "{stdout}"
+    );
+    // Nothing else arrives: the garbage never left the host.
+    std::thread::sleep(Duration::from_millis(500));
+    processes.stop();
+    let log = processes.read("bridge.log");
+    let rejected = log.matches("rejected a message").count();
+    assert_eq!(rejected, 5, "the bridge logs each rejected message:\n{log}");
+    assert!(
+        log.contains("wire version"),
+        "the version mismatch is named:\n{log}"
+    );
+    row.behaviour = format!(
+        "{rejected} malformed plan and audit messages rejected by the bridge with typed errors (logged, versions named), none forwarded; the valid plan and audit reached the remote monitor"
     );
     row.recovery_cycles = Some(1);
     row.messages_lost = Some(0);
