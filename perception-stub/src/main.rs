@@ -117,8 +117,6 @@ fn run(args: &Args) -> Result<(), String> {
     }
 
     let node = cis_transport::create_node("perception-stub").map_err(|e| e.to_string())?;
-    let states: Receiver<StateMsg> =
-        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
     let mut tubes: Sender<TubeMsg> = Sender::new(
         &node,
         services::TUBE,
@@ -128,6 +126,10 @@ fn run(args: &Args) -> Result<(), String> {
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
+    // The state subscriber comes last: once it is connected, this process is
+    // ready (vehicle-sim --wait-for-subscribers counts it).
+    let states: Receiver<StateMsg> =
+        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
     let _guard = waitset
         .attach_notification(states.listener())
         .map_err(|e| format!("waitset attach: {e:?}"))?;

@@ -52,7 +52,14 @@ fn both_cores_burning_counts_misses_and_never_blocks_the_sim() {
     let burners = Burners::start(2);
     let sim = processes
         .command("vehicle-sim")
-        .args(["--run", "3", "--out", "trajectory.json"])
+        .args([
+            "--run",
+            "3",
+            "--out",
+            "trajectory.json",
+            "--wait-for-subscribers",
+            "2",
+        ])
         .output()
         .expect("run vehicle-sim");
     drop(burners);

@@ -29,7 +29,14 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     processes.spawn("planner", command);
     let sim = processes
         .command("vehicle-sim")
-        .args(["--run", "5", "--out", "trajectory.json"])
+        .args([
+            "--run",
+            "5",
+            "--out",
+            "trajectory.json",
+            "--wait-for-subscribers",
+            "2",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -13,10 +13,13 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use crate::services;
 use crate::TransportError;
 
+/// A topic's publish-subscribe service.
+pub(crate) type TopicService = publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+
 pub(crate) fn open_topic(
     node: &Node<ipc::Service>,
     topic: &'static str,
-) -> Result<publish_subscribe::PortFactory<ipc::Service, [u8], ()>, TransportError> {
+) -> Result<TopicService, TransportError> {
     let full_name = services::service_name(topic);
     let name: ServiceName = full_name
         .as_str()

@@ -13,6 +13,7 @@ use crate::{monotonic_ns, TransportError};
 /// Publishes `M` on one topic with increasing sequence numbers.
 pub struct Sender<M> {
     topic: &'static str,
+    service: crate::receiver::TopicService,
     publisher: Publisher<ipc::Service, [u8], ()>,
     notifier: Notifier<ipc::Service>,
     publisher_id: u32,
@@ -41,6 +42,7 @@ impl<M: WireMessage> Sender<M> {
             .map_err(|e| TransportError::ipc("notifier creation", topic, e))?;
         Ok(Self {
             topic,
+            service,
             publisher,
             notifier,
             publisher_id,
@@ -48,6 +50,11 @@ impl<M: WireMessage> Sender<M> {
             buffer: vec![0; cis_core::wire::MAX_MESSAGE_BYTES],
             _message: PhantomData,
         })
+    }
+
+    /// Subscribers connected to the topic now (all processes).
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
     }
 
     /// The header the next message will carry (stamped now).

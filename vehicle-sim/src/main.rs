@@ -74,6 +74,14 @@ struct Args {
     /// In lockstep, re-send the cycle's state if no command came within this, ms.
     #[arg(long, value_name = "MS", default_value_t = 50.0)]
     retransmit: f64,
+    /// Before the first state, wait until this many subscribers (planner,
+    /// perception-stub, ...) are connected to cis/state, so that none misses
+    /// the start; 0 = start at once.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    wait_for_subscribers: usize,
+    /// How long to wait for them before giving up, s.
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    subscriber_timeout: f64,
     /// Where to write the actual trajectory (JSON; a .csv beside it).
     #[arg(long, value_name = "FILE", default_value = "out/trajectory.json")]
     out: PathBuf,
@@ -220,6 +228,7 @@ fn check_args(args: &Args) -> Result<(), String> {
         ("--mass", args.mass),
         ("--retransmit", args.retransmit),
         ("--command-timeout", args.command_timeout),
+        ("--subscriber-timeout", args.subscriber_timeout),
     ];
     for (flag, value) in positive {
         if !(value.is_finite() && value > 0.0) {
@@ -235,6 +244,48 @@ fn check_args(args: &Args) -> Result<(), String> {
             args.actuator_lag
         ));
     }
+    Ok(())
+}
+
+/// Waits (on a WaitSet interval: iceoryx2 has no connect event) until
+/// `wanted` subscribers are connected to the state topic.
+fn wait_for_subscribers(
+    sender: &Sender<StateMsg>,
+    wanted: usize,
+    timeout_s: f64,
+) -> Result<(), String> {
+    if sender.subscribers() >= wanted {
+        return Ok(());
+    }
+    let started = std::time::Instant::now();
+    let timeout = Duration::from_secs_f64(timeout_s);
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("waitset: {e:?}"))?;
+    let _tick = waitset
+        .attach_interval(Duration::from_millis(5))
+        .map_err(|e| format!("{e:?}"))?;
+    waitset
+        .wait_and_process(|_| {
+            if sender.subscribers() >= wanted || started.elapsed() >= timeout {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        })
+        .map_err(|e| format!("waiting for subscribers: {e:?}"))?;
+    let connected = sender.subscribers();
+    if connected < wanted {
+        return Err(format!(
+            "only {connected} of {wanted} subscribers connected to {} after {timeout_s} s (are the planner and perception-stub running?)",
+            services::STATE
+        ));
+    }
+    tracing::info!(
+        subscribers = connected,
+        waited_ms = started.elapsed().as_millis() as u64,
+        "subscribers connected"
+    );
     Ok(())
 }
 
@@ -307,6 +358,11 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let tick_guard = waitset
         .attach_interval(tick)
         .map_err(|e| format!("{e:?}"))?;
+    wait_for_subscribers(
+        &sim.sender,
+        args.wait_for_subscribers,
+        args.subscriber_timeout,
+    )?;
     tracing::info!(
         lockstep = args.lockstep,
         run_s = args.run,

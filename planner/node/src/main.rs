@@ -106,15 +106,16 @@ fn run(args: &Args) -> Result<(), String> {
     let controller = MpcController::new(Planner::new(options).map_err(|e| e.to_string())?);
 
     let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
-    let states: Receiver<StateMsg> =
-        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
     let mut looper = cycle::Loop::new(&node, args, controller, deadline, audit)?;
-
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
+    // The state subscriber comes last: once it is connected, this process is
+    // ready (vehicle-sim --wait-for-subscribers counts it).
+    let states: Receiver<StateMsg> =
+        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
     let _state_guard = waitset
         .attach_notification(states.listener())
         .map_err(|e| format!("{e:?}"))?;
