@@ -76,6 +76,7 @@ fn main() {
             "--listen",
             "tcp/10.98.0.1:7447",
         ])
+        .args(zenoh_config_args())
         .env("RUST_LOG", "warn")
         .stderr(Stdio::null())
         .spawn()
@@ -94,6 +95,7 @@ fn main() {
             "--idle-timeout",
             "3",
         ])
+        .args(zenoh_config_args())
         .env("RUST_LOG", "error")
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -176,4 +178,13 @@ fn main() {
         "  bridge CPU: {:.2}% of one core",
         100.0 * ticks as f64 / ticks_per_s / elapsed
     );
+}
+
+/// `CIS_BENCH_ZENOH_CONFIG=FILE` runs both ends with that Zenoh config (to
+/// compare transport settings); the default is Zenoh's defaults.
+fn zenoh_config_args() -> Vec<String> {
+    match std::env::var("CIS_BENCH_ZENOH_CONFIG") {
+        Ok(path) => vec!["--zenoh-config".into(), path],
+        Err(_) => Vec::new(),
+    }
 }

@@ -1,6 +1,11 @@
-//! Experiment: warm re-solves along the seed plan stopped at IPOPT's
-//! "acceptable" level, against the full tolerance: iterations, time, and
-//! the verified peak slip's distance from the tight re-solve's.
+//! Experiment: 15 warm re-solves in a row along the seed plan (the state
+//! 100 ms along, its lateral speed nudged by +-`NUDGE_M_S`, default 0.01),
+//! stopped at IPOPT's "acceptable" level against the full tolerance:
+//! iterations, time, and the verified peak's distance from the tight
+//! re-solve's. `WARM_MU_INIT`, `WARM_PUSH` and `MU_STRATEGY` vary the
+//! warm-start settings (README, Performance).
+//!
+//! `taskset -c 1 cargo run --release --example warm_acceptable`
 use std::time::Instant;
 
 use cis_core::road::{generate, RoadSpec};
@@ -18,9 +23,20 @@ fn main() {
         ("acc 1e-2 x1", acceptable(1e-2, 1)),
     ];
     let mut reference: Vec<f64> = Vec::new();
-    for (name, extra) in settings {
+    for (name, mut extra) in settings {
+        if let Ok(strategy) = std::env::var("MU_STRATEGY") {
+            extra.push(("mu_strategy".into(), IpoptOption::Str(strategy)));
+        }
+        let env = |name: &str, default: f64| {
+            std::env::var(name)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(default)
+        };
         let options = PlannerOptions {
             ipopt_options: extra,
+            warm_start_mu_init: env("WARM_MU_INIT", base.warm_start_mu_init),
+            warm_start_push: env("WARM_PUSH", base.warm_start_push),
             ..base.clone()
         };
         let mut planner = Planner::new(options).unwrap();

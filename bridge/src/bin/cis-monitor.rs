@@ -116,9 +116,16 @@ fn run(args: &Args) -> Result<(), String> {
     if args.raw_json_mirror {
         return raw_json_mirror(args, session);
     }
-    // The postcard keys only (not the JSON mirror).
-    let subscriber = session
+    // The postcard keys only (not the JSON mirror). Each sample is stamped
+    // in Zenoh's delivery callback, so the hop latency ends where Zenoh hands
+    // the sample over, not after this loop's own wake-up.
+    let (arrivals, received) = std::sync::mpsc::channel::<(zenoh::sample::Sample, u64)>();
+    let _subscriber = session
         .declare_subscriber(format!("cis/{}/*", args.vehicle_id))
+        .callback(move |sample| {
+            // The loop may have ended (a --cycles limit): nothing to deliver to.
+            let _ = arrivals.send((sample, cis_transport::monotonic_ns()));
+        })
         .wait()
         .map_err(|e| format!("subscribe: {e}"))?;
     let mut stats: BTreeMap<String, KeyStats> = TOPICS
@@ -139,9 +146,9 @@ fn run(args: &Args) -> Result<(), String> {
         if args.cycles.is_some_and(|n| cycles >= n) {
             break;
         }
-        let sample = match subscriber.recv_timeout(Duration::from_millis(200)) {
-            Ok(Some(sample)) => sample,
-            Ok(None) => {
+        let (sample, now_ns) = match received.recv_timeout(Duration::from_millis(200)) {
+            Ok(arrival) => arrival,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
                 if let (Some(limit), Some(last)) = (args.idle_timeout, last_sample) {
                     if last.elapsed().as_secs_f64() > limit {
                         break;
@@ -154,10 +161,11 @@ fn run(args: &Args) -> Result<(), String> {
                 }
                 continue;
             }
-            Err(e) => return Err(format!("receive: {e}")),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err("receive: the Zenoh subscriber closed".into())
+            }
         };
         last_sample = Some(Instant::now());
-        let now_ns = cis_transport::monotonic_ns();
         let topic = sample
             .key_expr()
             .as_str()
