@@ -67,6 +67,9 @@ fn main() {
                 }
             }
         }
+        if std::env::var("SHOW_ITERATIONS").is_ok() {
+            println!("{name}: iterations {iterations:?}");
+        }
         if reference.is_empty() {
             reference = peaks.clone();
         }
