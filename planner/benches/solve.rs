@@ -77,6 +77,8 @@ fn main() {
         peak,
     );
 
+    infeasible_cycle(&options, samples);
+
     let variants = [
         (
             "cold, four-wheel steering",
@@ -117,4 +119,34 @@ fn main() {
             Err(e) => println!("{name:<34} failed: {e}"),
         }
     }
+}
+
+/// One MPC cycle that meets an infeasible scenario (obstacle 12 m) with the
+/// real-time 80 ms deadline: how long until it has commanded the fallback.
+fn infeasible_cycle(options: &PlannerOptions, samples: usize) {
+    let spec = RoadSpec {
+        obstacle_m: 12.0,
+        ..RoadSpec::default()
+    };
+    let close = generate(&spec, &options.params).expect("infeasible scenario");
+    let deadline = PlannerOptions {
+        max_solve_time: Some(std::time::Duration::from_millis(80)),
+        ..options.clone()
+    };
+    let mut mpc = cis_planner::mpc::MpcController::new(Planner::new(deadline).expect("planner"));
+    let (mut cycle_ms, mut iterations) = (Vec::new(), Vec::new());
+    for _ in 0..samples {
+        mpc.reset();
+        let started = Instant::now();
+        let decision = mpc.cycle(0, &close.initial_state, &close.tube, true);
+        cycle_ms.push(started.elapsed().as_secs_f64() * 1e3);
+        assert_eq!(decision.kind, cis_core::wire::CommandKind::Fallback);
+        iterations.push(decision.iterations as f64);
+    }
+    report(
+        "infeasible MPC cycle -> fallback, 80 ms",
+        &mut cycle_ms,
+        &mut iterations,
+        f64::NAN,
+    );
 }
