@@ -17,10 +17,15 @@ fn percentile(samples: &mut [f64], q: f64) -> f64 {
 }
 
 fn report(name: &str, times_ms: &mut [f64], iterations: &mut [f64], peak: f64) {
+    let peak = if peak.is_nan() {
+        "no plan".to_owned()
+    } else {
+        format!("peak {peak:.3} deg")
+    };
     let n = times_ms.len();
     let (median, p99) = (percentile(times_ms, 0.5), percentile(times_ms, 0.99));
     let iters = percentile(iterations, 0.5);
-    println!("{name:<34} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  peak {peak:.3} deg");
+    println!("{name:<34} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  {peak}");
 }
 
 fn main() {
@@ -144,7 +149,7 @@ fn infeasible_cycle(options: &PlannerOptions, samples: usize) {
         iterations.push(decision.iterations as f64);
     }
     report(
-        "infeasible MPC cycle -> fallback, 80 ms",
+        "infeasible cycle -> fallback (80 ms)",
         &mut cycle_ms,
         &mut iterations,
         f64::NAN,
