@@ -141,6 +141,57 @@ impl Processes {
     pub fn read(&self, file: &str) -> String {
         std::fs::read_to_string(self.dir.join(file)).unwrap_or_default()
     }
+
+    /// Starts perception-stub ("perception") and the planner ("planner",
+    /// with `planner_args`) in the background.
+    pub fn spawn_perception_and_planner(&mut self, planner_args: &[&str]) {
+        self.spawn("perception", self.command("perception-stub"));
+        let mut command = self.command("planner");
+        command.args(planner_args);
+        self.spawn("planner", command);
+    }
+
+    /// The planner's audit file so far, one JSON value per line.
+    pub fn audit(&self, file: &str) -> Vec<serde_json::Value> {
+        self.read(file)
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("audit line is JSON"))
+            .collect()
+    }
+
+    /// Waits (polling the file, bounded at 30 s) until the audit `file` holds
+    /// `plans` verified plans.
+    pub fn wait_for_plans(&self, file: &str, plans: usize) {
+        let started = std::time::Instant::now();
+        while self
+            .audit(file)
+            .iter()
+            .filter(|l| l["kind"] == "plan")
+            .count()
+            < plans
+        {
+            assert!(
+                started.elapsed() < std::time::Duration::from_secs(30),
+                "the planner never produced {plans} plans"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+}
+
+/// Every audit line commands a verified plan, the previous plan shifted,
+/// the flagged fallback or cruise: never an unverified plan.
+pub fn assert_only_verified_plans<'a>(lines: impl IntoIterator<Item = &'a serde_json::Value>) {
+    for line in lines {
+        let kind = line["kind"].as_str().unwrap_or_default();
+        assert!(
+            ["plan", "shifted", "fallback", "cruise"].contains(&kind),
+            "{line}"
+        );
+        if kind == "plan" {
+            assert_eq!(line["feasible"], true, "{line}");
+        }
+    }
 }
 
 impl Drop for Processes {

@@ -42,10 +42,7 @@ impl Drop for Burners {
 fn both_cores_burning_counts_misses_and_never_blocks_the_sim() {
     let mut row = FaultRow::new("overload: both cores burnt during the real-time run");
     let mut processes = Processes::new("overload");
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut command = processes.command("planner");
-    command.args(["--audit", "audit.jsonl"]);
-    processes.spawn("planner", command);
+    processes.spawn_perception_and_planner(&["--audit", "audit.jsonl"]);
     // Let the planner open its ports before the load starts.
     std::thread::sleep(std::time::Duration::from_millis(500));
 

@@ -11,22 +11,11 @@ use std::time::Duration;
 use cis_tests::fault::FaultRow;
 use cis_tests::Processes;
 
-fn audit_lines(processes: &Processes, file: &str) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(processes.dir.join(file))
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("audit line is JSON"))
-        .collect()
-}
-
 #[test]
 fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     let mut row = FaultRow::new("kill -9 planner, real time");
     let mut processes = Processes::new("realtime");
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut command = processes.command("planner");
-    command.args(["--audit", "audit-first.jsonl"]);
-    processes.spawn("planner", command);
+    processes.spawn_perception_and_planner(&["--audit", "audit-first.jsonl"]);
     let sim = processes
         .command("vehicle-sim")
         .args([
@@ -46,17 +35,7 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     // then kill -9. Earlier is beyond recovery: by the obstacle (0.35 s in)
     // 0.35 s of held steering leaves no plan inside the tube within 8 deg,
     // and at 1 s in a CI run's slower restart (0.4 s) did the same.
-    let mut waited = 0;
-    while audit_lines(&processes, "audit-first.jsonl")
-        .iter()
-        .filter(|l| l["kind"] == "plan")
-        .count()
-        < 15
-    {
-        std::thread::sleep(Duration::from_millis(20));
-        waited += 1;
-        assert!(waited < 1500, "the planner never produced 15 plans");
-    }
+    processes.wait_for_plans("audit-first.jsonl", 15);
     processes.kill("planner");
     // Longer than the sim's 200 ms command timeout, short enough that the
     // held steering has not yet taken the car out of the tube.
@@ -90,7 +69,7 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     // verified plans within two. Without a plan to warm-start from, it
     // bridges the next cycle with the flagged fallback and gives its cold
     // solve two cycles (see README, Real time).
-    let second = audit_lines(&processes, "audit-second.jsonl");
+    let second = processes.audit("audit-second.jsonl");
     let triggered: Vec<&serde_json::Value> =
         second.iter().filter(|l| l["kind"] != "cruise").collect();
     assert!(!triggered.is_empty(), "the restarted planner never planned");
@@ -103,7 +82,7 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
         first_plan + 1,
         stdout.lines().next().unwrap_or_default()
     );
-    let first = audit_lines(&processes, "audit-first.jsonl");
+    let first = processes.audit("audit-first.jsonl");
     let last_answered = first.last().and_then(|l| l["cycle"].as_u64()).unwrap_or(0);
     let first_answered = second
         .first()
@@ -123,14 +102,5 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     );
     // Every command the restarted planner sent is a plan, a shifted plan or
     // the flagged fallback: never an unverified plan.
-    for line in &second {
-        let kind = line["kind"].as_str().unwrap_or_default();
-        assert!(
-            ["plan", "shifted", "fallback", "cruise"].contains(&kind),
-            "{line}"
-        );
-        if kind == "plan" {
-            assert_eq!(line["feasible"], true, "{line}");
-        }
-    }
+    cis_tests::assert_only_verified_plans(&second);
 }

@@ -12,22 +12,11 @@ use std::time::Duration;
 use cis_tests::fault::FaultRow;
 use cis_tests::Processes;
 
-fn audit_lines(processes: &Processes) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(processes.dir.join("audit.jsonl"))
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("audit line is JSON"))
-        .collect()
-}
-
 #[test]
 fn perception_killed_in_real_time_the_planner_keeps_the_last_tube() {
     let mut row = FaultRow::new("kill -9 perception-stub, real time");
     let mut processes = Processes::new("realtime-perception");
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut command = processes.command("planner");
-    command.args(["--audit", "audit.jsonl"]);
-    processes.spawn("planner", command);
+    processes.spawn_perception_and_planner(&["--audit", "audit.jsonl"]);
     let sim = processes
         .command("vehicle-sim")
         .args(["--run", "5", "--out", "trajectory.json"])
@@ -38,26 +27,16 @@ fn perception_killed_in_real_time_the_planner_keeps_the_last_tube() {
         .expect("start vehicle-sim");
 
     // Ten verified plans (1 s) into the manoeuvre, then kill -9.
-    let mut waited = 0;
-    while audit_lines(&processes)
-        .iter()
-        .filter(|l| l["kind"] == "plan")
-        .count()
-        < 10
-    {
-        std::thread::sleep(Duration::from_millis(20));
-        waited += 1;
-        assert!(waited < 1500, "the planner never produced 10 plans");
-    }
+    processes.wait_for_plans("audit.jsonl", 10);
     processes.kill("perception");
-    let killed_after = audit_lines(&processes).len();
+    let killed_after = processes.audit("audit.jsonl").len();
     std::thread::sleep(Duration::from_millis(300));
     processes.spawn("perception-restarted", processes.command("perception-stub"));
 
     let output = sim.wait_with_output().expect("sim finished");
     processes.stop();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    let audit = audit_lines(&processes);
+    let audit = processes.audit("audit.jsonl");
     assert!(
         audit.len() > killed_after + 20,
         "the run went on after the kill: {} cycles, {killed_after} before it",

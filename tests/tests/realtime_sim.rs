@@ -10,22 +10,11 @@ use std::time::Duration;
 use cis_tests::fault::FaultRow;
 use cis_tests::Processes;
 
-fn audit_lines(processes: &Processes) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(processes.dir.join("audit.jsonl"))
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("audit line is JSON"))
-        .collect()
-}
-
 #[test]
 fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
     let mut row = FaultRow::new("kill -9 vehicle-sim, real time");
     let mut processes = Processes::new("realtime-sim");
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut command = processes.command("planner");
-    command.args(["--audit", "audit.jsonl"]);
-    processes.spawn("planner", command);
+    processes.spawn_perception_and_planner(&["--audit", "audit.jsonl"]);
     let sim_command = |processes: &Processes, out: &str| {
         let mut command = processes.command("vehicle-sim");
         command
@@ -39,20 +28,10 @@ fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
         .expect("start vehicle-sim");
 
     // Eight verified plans into the manoeuvre, then kill -9.
-    let mut waited = 0;
-    while audit_lines(&processes)
-        .iter()
-        .filter(|l| l["kind"] == "plan")
-        .count()
-        < 8
-    {
-        std::thread::sleep(Duration::from_millis(20));
-        waited += 1;
-        assert!(waited < 1500, "the planner never produced 8 plans");
-    }
+    processes.wait_for_plans("audit.jsonl", 8);
     first.kill().expect("kill -9 the sim");
     first.wait().expect("reap the sim");
-    let killed_after = audit_lines(&processes).len();
+    let killed_after = processes.audit("audit.jsonl").len();
     std::thread::sleep(Duration::from_millis(300));
 
     let output = sim_command(&processes, "second.json")
@@ -60,7 +39,7 @@ fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
         .expect("run the second vehicle-sim");
     processes.stop();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    let audit = audit_lines(&processes);
+    let audit = processes.audit("audit.jsonl");
     // The new run's cycles: from the first line at cycle 0 after the kill.
     let start = killed_after
         + audit[killed_after..]
@@ -74,16 +53,7 @@ fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
         .iter()
         .position(|l| l["kind"] == "plan")
         .expect("verified plans in the new run");
-    for line in second {
-        let kind = line["kind"].as_str().unwrap_or_default();
-        assert!(
-            ["plan", "shifted", "fallback", "cruise"].contains(&kind),
-            "{line}"
-        );
-        if kind == "plan" {
-            assert_eq!(line["feasible"], true, "{line}");
-        }
-    }
+    cis_tests::assert_only_verified_plans(second);
     assert!(
         output.status.success() && stdout.contains("INSIDE the tube"),
         "second run: {stdout}\n{}",

@@ -95,10 +95,7 @@ fn wait_for_lines(path: &std::path::Path, lines: usize) {
 fn sim_killed_and_restarted_starts_a_new_run_that_the_planner_follows() {
     let mut row = FaultRow::new("kill -9 vehicle-sim, lockstep");
     let mut processes = Processes::new("simrestart");
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut command = processes.command("planner");
-    command.args(["--lockstep", "--audit", "audit.jsonl"]);
-    processes.spawn("planner", command);
+    processes.spawn_perception_and_planner(&["--lockstep", "--audit", "audit.jsonl"]);
     let mut command = processes.command("vehicle-sim");
     command.args(["--lockstep", "--run", "3", "--out", "first.json"]);
     processes.spawn("sim", command);
@@ -148,10 +145,7 @@ fn sim_killed_and_restarted_starts_a_new_run_that_the_planner_follows() {
 fn perception_killed_and_restarted_resumes_the_run() {
     let mut row = FaultRow::new("kill -9 perception-stub, lockstep");
     let mut processes = Processes::new("perceptionrestart");
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut command = processes.command("planner");
-    command.args(["--lockstep", "--audit", "audit.jsonl"]);
-    processes.spawn("planner", command);
+    processes.spawn_perception_and_planner(&["--lockstep", "--audit", "audit.jsonl"]);
     let sim = processes
         .command("vehicle-sim")
         .args(["--lockstep", "--run", "3", "--out", "trajectory.json"])
