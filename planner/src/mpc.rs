@@ -93,6 +93,15 @@ impl MpcController {
         self.triggered = false;
     }
 
+    /// Forgets the verified plan and the cut iterate, keeping the trigger:
+    /// after a command that is not the plan's (the fallback), the car no
+    /// longer follows it, so neither shifting it nor warm-starting from it
+    /// is sound.
+    pub fn forget_plans(&mut self) {
+        self.last_verified = None;
+        self.last_iterate = None;
+    }
+
     /// The state one control interval ahead under constant steering rates,
     /// by the planner's own model (RK4 at its integration step): where the
     /// plant will be when a command computed now takes effect.

@@ -180,9 +180,10 @@ impl Loop {
         let take = tracing::info_span!("take").entered();
         let tube = self.tube.clone();
         let stale = |stamp: u64, limit: u64| taken_ns.saturating_sub(stamp) > limit;
+        let state_is_stale = stale(state.header.stamp_ns, self.max_state_age_ns);
         let input_problem = match &tube {
             None => Some("no tube received yet".to_owned()),
-            Some(_) if stale(state.header.stamp_ns, self.max_state_age_ns) => Some(format!(
+            Some(_) if state_is_stale => Some(format!(
                 "state {} is {:.0} ms old",
                 state.header.sequence,
                 taken_ns.saturating_sub(state.header.stamp_ns) as f64 * 1e-6
@@ -216,11 +217,32 @@ impl Loop {
                 self.controller
                     .cycle(answer_cycle, &plan_from, &tube.tube, tube.obstacle_present)
             }
-            (_, problem) => {
+            (tube, problem) => {
                 let reason = problem.unwrap_or_default();
                 tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane, brake)");
-                // No trustworthy state or tube to steer back by: hold the wheel.
-                cis_planner::mpc::CycleDecision::fallback("stale_input", reason, [0.0, 0.0])
+                // The steering, in order of trust: with a fresh state, the
+                // last verified plan where it still covers this cycle (it was
+                // verified in the road's tube, and commanding it keeps the car
+                // on it); else steer back by the last tube (the road does not
+                // move; a held mid-manoeuvre angle keeps turning the car). With
+                // no tube or a stale state: hold the wheel.
+                let on_plan = self
+                    .controller
+                    .shifted_rates(answer_cycle)
+                    .filter(|_| !state_is_stale);
+                let rates = match (on_plan, tube) {
+                    (Some((rates, _)), _) => rates,
+                    (None, Some(tube)) if !state_is_stale => {
+                        self.controller.fallback_rates(&plan_from, &tube.tube)
+                    }
+                    (None, _) => [0.0, 0.0],
+                };
+                if on_plan.is_none() {
+                    // The car now leaves the verified plan: shifting it later
+                    // would steer a car that is no longer where it predicts.
+                    self.controller.forget_plans();
+                }
+                cis_planner::mpc::CycleDecision::fallback("stale_input", reason, rates)
             }
         };
         if let Some(why) = &decision.failure {
