@@ -164,6 +164,32 @@ impl MpcController {
         self.planner.steer_back_guess(state, tube)[0]
     }
 
+    /// The fallback's steering for a cycle whose input is stale, in order of
+    /// trust. With a fresh `state` (`None`: stale), the last verified plan's
+    /// while it still covers `cycle`: it was verified in the road's tube, and
+    /// commanding it keeps the car on it. Else steer back by the last `tube`
+    /// (the road does not move; a held mid-manoeuvre angle keeps turning the
+    /// car), and with no fresh state or no tube, hold the wheel. Any steering
+    /// but the plan's forgets the plan: a car that left it must not be
+    /// steered by it later.
+    pub fn stale_input_rates(
+        &mut self,
+        cycle: u64,
+        state: Option<&StateVector>,
+        tube: Option<&DrivableTube>,
+    ) -> SteeringRates {
+        if state.is_some() {
+            if let Some((rates, _)) = self.shifted_rates(cycle) {
+                return rates;
+            }
+        }
+        self.forget_plans();
+        match (state, tube) {
+            (Some(state), Some(tube)) => self.fallback_rates(state, tube),
+            _ => [0.0, 0.0],
+        }
+    }
+
     /// One planning cycle.
     pub fn cycle(
         &mut self,

@@ -151,6 +151,17 @@ impl Processes {
         self.spawn("planner", command);
     }
 
+    /// vehicle-sim in real time for `run_s` seconds, writing `out`, started
+    /// once the planner and perception-stub are connected; output piped.
+    pub fn realtime_sim(&self, run_s: &str, out: &str) -> Command {
+        let mut command = self.command("vehicle-sim");
+        command
+            .args(["--run", run_s, "--out", out, "--wait-for-subscribers", "2"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        command
+    }
+
     /// The planner's audit file so far, one JSON value per line.
     pub fn audit(&self, file: &str) -> Vec<serde_json::Value> {
         self.read(file)

@@ -5,7 +5,6 @@
 //!
 //! Alone in its test binary, so no other test competes for the two cores.
 
-use std::process::Stdio;
 use std::time::Duration;
 
 use cis_tests::fault::FaultRow;
@@ -17,17 +16,7 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     let mut processes = Processes::new("realtime");
     processes.spawn_perception_and_planner(&["--audit", "audit-first.jsonl"]);
     let sim = processes
-        .command("vehicle-sim")
-        .args([
-            "--run",
-            "5",
-            "--out",
-            "trajectory.json",
-            "--wait-for-subscribers",
-            "2",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .realtime_sim("5", "trajectory.json")
         .spawn()
         .expect("start vehicle-sim");
 

@@ -6,7 +6,6 @@
 //!
 //! Alone in its test binary, so no other test competes for the two cores.
 
-use std::process::Stdio;
 use std::time::Duration;
 
 use cis_tests::fault::FaultRow;
@@ -18,11 +17,7 @@ fn perception_gone_past_the_tube_age_bound_falls_back_then_recovers() {
     let mut processes = Processes::new("realtime-perception-long");
     processes.spawn_perception_and_planner(&["--audit", "audit.jsonl"]);
     let sim = processes
-        .command("vehicle-sim")
-        .args(["--run", "5", "--out", "trajectory.json"])
-        .args(["--wait-for-subscribers", "2"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .realtime_sim("5", "trajectory.json")
         .spawn()
         .expect("start vehicle-sim");
 

@@ -4,7 +4,6 @@
 //!
 //! Alone in its test binary, so no other test competes for the two cores.
 
-use std::process::Stdio;
 use std::time::Duration;
 
 use cis_tests::fault::FaultRow;
@@ -15,15 +14,8 @@ fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
     let mut row = FaultRow::new("kill -9 vehicle-sim, real time");
     let mut processes = Processes::new("realtime-sim");
     processes.spawn_perception_and_planner(&["--audit", "audit.jsonl"]);
-    let sim_command = |processes: &Processes, out: &str| {
-        let mut command = processes.command("vehicle-sim");
-        command
-            .args(["--run", "3", "--out", out, "--wait-for-subscribers", "2"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        command
-    };
-    let mut first = sim_command(&processes, "first.json")
+    let mut first = processes
+        .realtime_sim("3", "first.json")
         .spawn()
         .expect("start vehicle-sim");
 
@@ -34,7 +26,8 @@ fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
     let killed_after = processes.audit("audit.jsonl").len();
     std::thread::sleep(Duration::from_millis(300));
 
-    let output = sim_command(&processes, "second.json")
+    let output = processes
+        .realtime_sim("3", "second.json")
         .output()
         .expect("run the second vehicle-sim");
     processes.stop();

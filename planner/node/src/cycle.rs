@@ -220,28 +220,11 @@ impl Loop {
             (tube, problem) => {
                 let reason = problem.unwrap_or_default();
                 tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane, brake)");
-                // The steering, in order of trust: with a fresh state, the
-                // last verified plan where it still covers this cycle (it was
-                // verified in the road's tube, and commanding it keeps the car
-                // on it); else steer back by the last tube (the road does not
-                // move; a held mid-manoeuvre angle keeps turning the car). With
-                // no tube or a stale state: hold the wheel.
-                let on_plan = self
-                    .controller
-                    .shifted_rates(answer_cycle)
-                    .filter(|_| !state_is_stale);
-                let rates = match (on_plan, tube) {
-                    (Some((rates, _)), _) => rates,
-                    (None, Some(tube)) if !state_is_stale => {
-                        self.controller.fallback_rates(&plan_from, &tube.tube)
-                    }
-                    (None, _) => [0.0, 0.0],
-                };
-                if on_plan.is_none() {
-                    // The car now leaves the verified plan: shifting it later
-                    // would steer a car that is no longer where it predicts.
-                    self.controller.forget_plans();
-                }
+                let rates = self.controller.stale_input_rates(
+                    answer_cycle,
+                    (!state_is_stale).then_some(&plan_from),
+                    tube.as_ref().map(|t| &t.tube),
+                );
                 cis_planner::mpc::CycleDecision::fallback("stale_input", reason, rates)
             }
         };
