@@ -16,6 +16,8 @@ pub enum PlanError {
     InvalidTube(#[from] TubeError),
     #[error("no stable end in the target lane: {0}")]
     NoTerminalState(#[from] SteadyError),
+    #[error("unsupported options: {0}")]
+    UnsupportedOptions(String),
     #[error("invalid warm start: {0}")]
     InvalidWarmStart(String),
     #[error("IPOPT: {0}")]
@@ -24,7 +26,7 @@ pub enum PlanError {
     Verify(#[from] VerifyError),
     /// The solve ended without a plan the verifier accepts. The rejected plan
     /// is attached for diagnosis; it must never be executed.
-    #[error("infeasible: {reason} (IPOPT status {status}, {iterations} iterations)")]
+    #[error("infeasible: {reason} (solver status {status}, {iterations} iterations)")]
     Infeasible {
         status: SolveStatus,
         iterations: usize,

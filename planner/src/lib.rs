@@ -19,9 +19,10 @@ pub mod ocp;
 pub mod options;
 pub mod plan;
 pub mod planner;
+pub mod sqp;
 
 pub use error::PlanError;
 pub use ipopt::SolveStatus;
-pub use options::{ConstraintForm, ObjectiveForm, PlannerOptions, SEED_RHO};
+pub use options::{ConstraintForm, ObjectiveForm, PlannerOptions, SolverKind, SEED_RHO};
 pub use plan::{Plan, SolveInfo};
 pub use planner::{solve, Planner};

@@ -35,6 +35,17 @@ pub enum ConstraintForm {
     },
 }
 
+/// The NLP solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// IPOPT (interior point, MUMPS): every formulation.
+    Ipopt,
+    /// The dense SQP of [`crate::sqp`] (dual active-set QPs, damped BFGS):
+    /// the epigraph with per-point rows only.
+    Sqp,
+}
+
 /// The seed's aggregation parameter for every KS function.
 pub const SEED_RHO: f64 = 80.0;
 
@@ -45,6 +56,7 @@ pub struct PlannerOptions {
     pub horizon: Horizon,
     /// Steer the rear axle too (four-wheel steering).
     pub four_wheel: bool,
+    pub solver: SolverKind,
     pub objective: ObjectiveForm,
     /// Tube edges (6)-(7).
     pub edge_constraints: ConstraintForm,
@@ -85,6 +97,7 @@ impl Default for PlannerOptions {
             limits: SteeringLimits::default(),
             horizon: Horizon::default(),
             four_wheel: false,
+            solver: SolverKind::Sqp,
             objective: ObjectiveForm::Epigraph,
             edge_constraints: ConstraintForm::PerPoint,
             slip_constraints: ConstraintForm::PerPoint,
@@ -118,6 +131,10 @@ pub struct PlannerOptionsBuilder {
 impl PlannerOptionsBuilder {
     pub fn four_wheel(mut self, on: bool) -> Self {
         self.options.four_wheel = on;
+        self
+    }
+    pub fn solver(mut self, solver: SolverKind) -> Self {
+        self.options.solver = solver;
         self
     }
     pub fn objective(mut self, objective: ObjectiveForm) -> Self {

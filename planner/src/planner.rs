@@ -11,24 +11,38 @@ use cis_core::verify::{verify, VerifierSetup};
 use cis_core::DrivableTube;
 
 use crate::error::PlanError;
-use crate::ipopt::{IpoptSolver, Multipliers, OptionValue};
+use crate::ipopt::{IpoptSolver, Multipliers, OptionValue, Solution, SolveStatus};
 use crate::ocp::eval::{ensure_values, ProblemData, Workspace};
 use crate::ocp::layout::{EdgeRows, Layout, SlipRows};
 use crate::ocp::Ocp;
-use crate::options::{IpoptOption, PlannerOptions};
+use crate::options::{ConstraintForm, IpoptOption, ObjectiveForm, PlannerOptions, SolverKind};
 use crate::plan::{Plan, SolveInfo, WarmStart};
+use crate::sqp::{Sqp, SqpStatus};
 
-/// A reusable planner: one layout, one workspace and one IPOPT application,
-/// so repeated solves (the MPC loop) reuse all buffers.
+/// The solver behind a planner.
+enum Backend {
+    /// Separate applications for cold and warm solves: IPOPT reads most
+    /// options only when an application first optimises, so the warm-start
+    /// settings are fixed per application.
+    Ipopt {
+        cold: IpoptSolver,
+        warm: IpoptSolver,
+    },
+    /// The SQP, with IPOPT (cold) behind it for the solves the SQP does
+    /// not finish (iteration limit, a collapsed trust region, a failed QP).
+    Sqp {
+        sqp: Box<Sqp>,
+        fallback: IpoptSolver,
+    },
+}
+
+/// A reusable planner: one layout, one workspace and one solver, so
+/// repeated solves (the MPC loop) reuse all buffers.
 pub struct Planner {
     options: PlannerOptions,
     layout: Layout,
     workspace: Workspace,
-    /// Separate applications for cold and warm solves: IPOPT reads most
-    /// options only when an application first optimises, so the warm-start
-    /// settings are fixed per application.
-    cold: IpoptSolver,
-    warm: IpoptSolver,
+    backend: Backend,
     start: Vec<f64>,
     /// The last tube that passed validation.
     validated_tube: Option<DrivableTube>,
@@ -99,9 +113,33 @@ impl Planner {
         let layout = Layout::new(&options);
         let workspace = Workspace::new(&layout);
         let start = vec![0.0; layout.variables];
+        let backend = match options.solver {
+            SolverKind::Ipopt => Backend::Ipopt {
+                cold: new_solver(&options, false)?,
+                warm: new_solver(&options, true)?,
+            },
+            SolverKind::Sqp => {
+                let per_point = ConstraintForm::PerPoint;
+                if options.objective != ObjectiveForm::Epigraph
+                    || options.slip_constraints != per_point
+                    || options.edge_constraints != per_point
+                {
+                    return Err(PlanError::UnsupportedOptions(
+                        "the SQP solver takes the epigraph objective with per-point slip and edge rows; use --solver ipopt for the others".into(),
+                    ));
+                }
+                let settings = crate::sqp::SqpSettings {
+                    max_iterations: options.max_iterations,
+                    ..Default::default()
+                };
+                Backend::Sqp {
+                    sqp: Box::new(Sqp::new(&options, settings)),
+                    fallback: new_solver(&options, false)?,
+                }
+            }
+        };
         Ok(Self {
-            cold: new_solver(&options, false)?,
-            warm: new_solver(&options, true)?,
+            backend,
             options,
             layout,
             workspace,
@@ -236,15 +274,6 @@ impl Planner {
         let warm = multipliers.is_some();
         self.start.copy_from_slice(&x);
         let deadline = self.options.max_solve_time.map(|limit| started + limit);
-        let mut ocp = Ocp {
-            layout: &self.layout,
-            data: &data,
-            workspace: &mut self.workspace,
-            options: &self.options,
-            start: &self.start,
-            multipliers: multipliers.as_ref(),
-        };
-        let solver = if warm { &mut self.warm } else { &mut self.cold };
         let build_s = started.elapsed().as_secs_f64();
         drop(build_span);
         let solve_span = tracing::info_span!(
@@ -254,7 +283,62 @@ impl Planner {
             warm_started = warm
         )
         .entered();
-        let solution = solver.solve(&mut ocp, deadline)?;
+        let solution = match &mut self.backend {
+            Backend::Ipopt {
+                cold,
+                warm: warm_solver,
+            } => {
+                let mut ocp = Ocp {
+                    layout: &self.layout,
+                    data: &data,
+                    workspace: &mut self.workspace,
+                    options: &self.options,
+                    start: &self.start,
+                    multipliers: multipliers.as_ref(),
+                };
+                let solver = if warm { warm_solver } else { cold };
+                solver.solve(&mut ocp, deadline)?
+            }
+            Backend::Sqp { sqp, fallback } => {
+                let solution = sqp_solve(
+                    sqp,
+                    &self.options,
+                    &self.layout,
+                    &data,
+                    &self.start,
+                    warm,
+                    deadline,
+                );
+                let unfinished = matches!(
+                    solution.status,
+                    SolveStatus::MaximumIterationsExceeded
+                        | SolveStatus::SearchDirectionTooSmall
+                        | SolveStatus::ErrorInStepComputation
+                        | SolveStatus::InvalidNumberDetected
+                );
+                if unfinished {
+                    tracing::info!(
+                        status = %solution.status,
+                        iterations = solution.iterations,
+                        "the SQP did not finish; IPOPT solves from the same start"
+                    );
+                    let mut ocp = Ocp {
+                        layout: &self.layout,
+                        data: &data,
+                        workspace: &mut self.workspace,
+                        options: &self.options,
+                        start: &self.start,
+                        multipliers: None,
+                    };
+                    let mut backup = fallback.solve(&mut ocp, deadline)?;
+                    backup.iterations += solution.iterations;
+                    backup.solve_time_s += solution.solve_time_s;
+                    backup
+                } else {
+                    solution
+                }
+            }
+        };
         solve_span.record("iterations", solution.iterations as u64);
         solve_span.record("status", solution.status.to_string().as_str());
         drop(solve_span);
@@ -367,6 +451,61 @@ impl Planner {
             constraints,
         };
         Ok((x, multipliers))
+    }
+}
+
+/// One SQP solve from `start` (the epigraph layout's `[controls, s]`),
+/// reported in IPOPT's terms. A cold solve starts a fresh quasi-Newton
+/// matrix; a warm one shifts the last solve's.
+fn sqp_solve(
+    sqp: &mut Sqp,
+    options: &PlannerOptions,
+    layout: &Layout,
+    data: &ProblemData,
+    start: &[f64],
+    warm: bool,
+    deadline: Option<Instant>,
+) -> Solution {
+    let started = Instant::now();
+    let sqp_data = ProblemData {
+        objective_rho: crate::options::SEED_RHO,
+        ..data.clone()
+    };
+    if warm {
+        sqp.shift();
+    } else {
+        sqp.forget();
+    }
+    let mut u = start[..layout.controls].to_vec();
+    let peak = warm.then(|| start[layout.epigraph_column()]);
+    let (s, info) = sqp.solve(&sqp_data, &mut u, peak, deadline);
+    let status = match info.status {
+        SqpStatus::Converged => SolveStatus::Succeeded,
+        SqpStatus::LocallyInfeasible => SolveStatus::InfeasibleProblemDetected,
+        SqpStatus::IterationLimit => SolveStatus::MaximumIterationsExceeded,
+        SqpStatus::DeadlineExceeded => SolveStatus::DeadlineExceeded,
+        SqpStatus::TrustRegionCollapsed => SolveStatus::SearchDirectionTooSmall,
+        SqpStatus::Qp(_) => SolveStatus::ErrorInStepComputation,
+        SqpStatus::EvaluationFailed => SolveStatus::InvalidNumberDetected,
+    };
+    tracing::debug!(?info, "sqp solve");
+    let mut x = u;
+    x.push(if s.is_finite() {
+        s
+    } else {
+        options.verifier.slip_limit_deg
+    });
+    Solution {
+        status,
+        x,
+        multipliers: Multipliers {
+            lower_bounds: vec![0.0; layout.variables],
+            upper_bounds: vec![0.0; layout.variables],
+            constraints: vec![0.0; layout.constraints],
+        },
+        objective: s,
+        iterations: info.iterations,
+        solve_time_s: started.elapsed().as_secs_f64(),
     }
 }
 

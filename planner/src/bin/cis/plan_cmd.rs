@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use cis_core::road::{generate, LaneChangeSide, RoadSpec, Turn};
-use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SEED_RHO};
+use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO};
 use clap::{Args, ValueEnum};
 
 use crate::{plot, report};
@@ -29,6 +29,14 @@ pub enum Objective {
     Epigraph,
     /// The paper's KS smooth max with rho = 80 on degrees (slow to converge).
     Ks,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Solver {
+    /// The dense SQP (dual active-set QPs, damped BFGS): epigraph only, the fast one.
+    Sqp,
+    /// IPOPT with MUMPS: every formulation.
+    Ipopt,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -69,6 +77,9 @@ pub struct PlanArgs {
     /// How the peak slip is minimised.
     #[arg(long, value_enum, default_value = "epigraph")]
     objective: Objective,
+    /// The NLP solver [default: sqp for the epigraph, ipopt for ks].
+    #[arg(long, value_enum)]
+    solver: Option<Solver>,
     /// Print the plan as one JSON object on stdout (see README for the fields).
     #[arg(long)]
     json: bool,
@@ -99,6 +110,10 @@ pub fn run(args: &PlanArgs) -> ExitCode {
         .objective(match args.objective {
             Objective::Epigraph => ObjectiveForm::Epigraph,
             Objective::Ks => ObjectiveForm::Ks { rho: SEED_RHO },
+        })
+        .solver(match (args.solver, args.objective) {
+            (Some(Solver::Sqp), _) | (None, Objective::Epigraph) => SolverKind::Sqp,
+            (Some(Solver::Ipopt), _) | (None, Objective::Ks) => SolverKind::Ipopt,
         })
         .max_iterations(match args.objective {
             Objective::Epigraph => 500,

@@ -1,0 +1,98 @@
+//! Experiment: the dense SQP on the seed case, cold and warm along the plan.
+//! `cargo run --release --example sqp_seed` (env: SQP_H0 initial Hessian scale).
+
+use std::time::Instant;
+
+use cis_core::road::{generate, RoadSpec};
+use cis_core::state::U;
+use cis_core::steady::steady_cornering;
+use cis_planner::ocp::eval::ProblemData;
+use cis_planner::sqp::{sqp_options, Sqp, SqpSettings};
+use cis_planner::PlannerOptions;
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    let options = PlannerOptions::default();
+    let scenario = generate(&RoadSpec::default(), &options.params).expect("seed");
+    let mut settings = SqpSettings::default();
+    if let Some(h) = std::env::var("SQP_H0").ok().and_then(|v| v.parse().ok()) {
+        settings.initial_hessian = h;
+    }
+    let sqp_opts = sqp_options(&options);
+    let mut sqp = Sqp::new(&options, settings);
+    let terminal = steady_cornering(
+        &options.params,
+        scenario.initial_state[U],
+        scenario.tube.target_lane.curvature_1_m(),
+    )
+    .expect("terminal");
+    let data = ProblemData::new(
+        &sqp_opts,
+        scenario.initial_state,
+        scenario.tube.clone(),
+        terminal,
+    );
+    let mut u = vec![0.0; sqp.layout().controls];
+    for _ in 0..5 {
+        sqp.forget();
+        u.fill(0.0);
+        let started = Instant::now();
+        let (s, info) = sqp.solve(&data, &mut u, None, None);
+        println!(
+            "cold {:.2} ms peak {s:.4} {:?}",
+            started.elapsed().as_secs_f64() * 1e3,
+            info
+        );
+    }
+    // The five guesses of the scenario test.
+    let guesses: Vec<Vec<f64>> = vec![
+        vec![0.0; 30],
+        (0..30).map(|j| 0.3 * (j as f64 * 0.4).sin()).collect(),
+        (0..30)
+            .map(|j| {
+                if j < 5 {
+                    0.5
+                } else if j < 12 {
+                    -0.4
+                } else {
+                    0.0
+                }
+            })
+            .collect(),
+        (0..30).map(|j| -0.2 * (j as f64 * 0.9).cos()).collect(),
+        (0..30).map(|j| 0.1 * ((j % 7) as f64 - 3.0)).collect(),
+    ];
+    for guess in guesses {
+        sqp.forget();
+        let mut g = guess.clone();
+        let (s, info) = sqp.solve(&data, &mut g, None, None);
+        println!("guess: peak {s:.4} {:?}", info);
+    }
+    // Warm: the state 100 ms along the plan, the controls shifted.
+    let mut peak = None;
+    let mut cold_u = u.clone();
+    let (_, info) = sqp.solve(&data, &mut cold_u, None, None);
+    assert!(matches!(
+        info.status,
+        cis_planner::sqp::SqpStatus::Converged
+    ));
+    let mut u = cold_u;
+    let intervals = sqp.layout().intervals;
+    for round in 0..10 {
+        let state = sqp.workspace().trajectory[10];
+        u.copy_within(1..intervals, 0);
+        let data = ProblemData::new(&sqp_opts, state, scenario.tube.clone(), terminal);
+        sqp.shift();
+        let started = Instant::now();
+        let (s, info) = sqp.solve(&data, &mut u, peak, None);
+        peak = Some(s);
+        println!(
+            "warm {round} {:.2} ms peak {s:.4} {:?}",
+            started.elapsed().as_secs_f64() * 1e3,
+            info
+        );
+    }
+}
