@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use cis_core::road::{generate, RoadSpec};
 use cis_planner::{
-    ConstraintForm, ObjectiveForm, Plan, PlanError, Planner, PlannerOptions, SEED_RHO,
+    ConstraintForm, ObjectiveForm, Plan, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO,
 };
 
 fn percentile(samples: &mut [f64], q: f64) -> f64 {
@@ -25,7 +25,7 @@ fn report(name: &str, times_ms: &mut [f64], iterations: &mut [f64], peak: f64) {
     let n = times_ms.len();
     let (median, p99) = (percentile(times_ms, 0.5), percentile(times_ms, 0.99));
     let iters = percentile(iterations, 0.5);
-    println!("{name:<34} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  {peak}");
+    println!("{name:<40} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  {peak}");
 }
 
 fn main() {
@@ -34,10 +34,80 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
-    let options = PlannerOptions::default();
-    let scenario = generate(&RoadSpec::default(), &options.params).expect("seed scenario");
-    let mut planner = Planner::new(options.clone()).expect("planner");
+    let base = PlannerOptions::default();
+    let scenario = generate(&RoadSpec::default(), &base.params).expect("seed scenario");
+    // Both solvers in one run: compare their ratio, not absolute figures.
+    for (label, solver) in [("sqp", SolverKind::Sqp), ("ipopt", SolverKind::Ipopt)] {
+        let options = PlannerOptions {
+            solver,
+            ..base.clone()
+        };
+        cold_and_warm(label, &options, &scenario, samples);
+        infeasible_cycle(label, &options, samples);
+    }
 
+    let variants = [
+        (
+            "sqp, cold, four-wheel steering",
+            PlannerOptions {
+                four_wheel: true,
+                ..base.clone()
+            },
+        ),
+        (
+            "ipopt, cold, four-wheel steering",
+            PlannerOptions {
+                four_wheel: true,
+                solver: SolverKind::Ipopt,
+                ..base.clone()
+            },
+        ),
+        (
+            "ipopt, cold, KS edges (rho 80)",
+            PlannerOptions {
+                edge_constraints: ConstraintForm::Ks { rho: SEED_RHO },
+                solver: SolverKind::Ipopt,
+                ..base.clone()
+            },
+        ),
+        (
+            "ipopt, cold, KS objective, 3000 it",
+            PlannerOptions {
+                objective: ObjectiveForm::Ks { rho: SEED_RHO },
+                solver: SolverKind::Ipopt,
+                max_iterations: 3000,
+                ..base.clone()
+            },
+        ),
+    ];
+    for (name, variant) in variants {
+        let mut planner = Planner::new(variant).expect("planner");
+        let started = Instant::now();
+        let result = planner.solve(&scenario.initial_state, &scenario.tube, None);
+        let ms = started.elapsed().as_secs_f64() * 1e3;
+        match result {
+            Ok(plan) => report(name, &mut [ms], &mut [plan.info.iterations as f64], plan.peak_slip_deg),
+            Err(PlanError::Infeasible { rejected, status, .. }) => println!(
+                "{name:<40} n=1   {ms:>8.1} ms  {} iterations, status {status}, NOT verified (peak {:.3} deg, {})",
+                rejected.info.iterations,
+                rejected.peak_slip_deg,
+                rejected.verdict.largest_violation().map(|v| v.to_string()).unwrap_or_default()
+            ),
+            Err(e) => println!("{name:<40} failed: {e}"),
+        }
+    }
+}
+
+/// Cold solves of the seed, then warm re-solves: the state advanced 100 ms
+/// along the previous plan, the previous plan shifted as the initial guess,
+/// ten in a row along the manoeuvre (the MPC loop).
+fn cold_and_warm(
+    label: &str,
+    options: &PlannerOptions,
+    scenario: &cis_core::road::Scenario,
+    samples: usize,
+) {
+    let mut planner = Planner::new(options.clone()).expect("planner");
     let (mut cold_ms, mut cold_iters) = (Vec::new(), Vec::new());
     let mut cold_plan: Option<Plan> = None;
     for _ in 0..samples {
@@ -51,14 +121,11 @@ fn main() {
     }
     let cold_plan = cold_plan.expect("at least one sample");
     report(
-        "cold, epigraph (default)",
+        &format!("{label}, cold, epigraph"),
         &mut cold_ms,
         &mut cold_iters,
         cold_plan.peak_slip_deg,
     );
-
-    // Warm: the state advanced 100 ms along the previous plan, the previous
-    // plan shifted as the initial guess, repeated along the manoeuvre.
     let (mut warm_ms, mut warm_iters) = (Vec::new(), Vec::new());
     let mut peak = 0.0;
     for _ in 0..samples.div_ceil(10) {
@@ -76,59 +143,16 @@ fn main() {
         }
     }
     report(
-        "warm re-solve, 100 ms later",
+        &format!("{label}, warm re-solve, 100 ms later"),
         &mut warm_ms,
         &mut warm_iters,
         peak,
     );
-
-    infeasible_cycle(&options, samples);
-
-    let variants = [
-        (
-            "cold, four-wheel steering",
-            PlannerOptions {
-                four_wheel: true,
-                ..options.clone()
-            },
-        ),
-        (
-            "cold, KS edges (rho 80)",
-            PlannerOptions {
-                edge_constraints: ConstraintForm::Ks { rho: SEED_RHO },
-                ..options.clone()
-            },
-        ),
-        (
-            "cold, KS objective (rho 80), 3000 it",
-            PlannerOptions {
-                objective: ObjectiveForm::Ks { rho: SEED_RHO },
-                max_iterations: 3000,
-                ..options.clone()
-            },
-        ),
-    ];
-    for (name, variant) in variants {
-        let mut planner = Planner::new(variant).expect("planner");
-        let started = Instant::now();
-        let result = planner.solve(&scenario.initial_state, &scenario.tube, None);
-        let ms = started.elapsed().as_secs_f64() * 1e3;
-        match result {
-            Ok(plan) => report(name, &mut [ms], &mut [plan.info.iterations as f64], plan.peak_slip_deg),
-            Err(PlanError::Infeasible { rejected, status, .. }) => println!(
-                "{name:<34} n=1   {ms:>8.1} ms  {} iterations, status {status}, NOT verified (peak {:.3} deg, {})",
-                rejected.info.iterations,
-                rejected.peak_slip_deg,
-                rejected.verdict.largest_violation().map(|v| v.to_string()).unwrap_or_default()
-            ),
-            Err(e) => println!("{name:<34} failed: {e}"),
-        }
-    }
 }
 
 /// One MPC cycle that meets an infeasible scenario (obstacle 12 m) with the
 /// real-time 80 ms deadline: how long until it has commanded the fallback.
-fn infeasible_cycle(options: &PlannerOptions, samples: usize) {
+fn infeasible_cycle(label: &str, options: &PlannerOptions, samples: usize) {
     let spec = RoadSpec {
         obstacle_m: 12.0,
         ..RoadSpec::default()
@@ -149,7 +173,7 @@ fn infeasible_cycle(options: &PlannerOptions, samples: usize) {
         iterations.push(decision.iterations as f64);
     }
     report(
-        "infeasible cycle -> fallback (80 ms)",
+        &format!("{label}, infeasible cycle -> fallback"),
         &mut cycle_ms,
         &mut iterations,
         f64::NAN,

@@ -288,10 +288,10 @@ impl Loop {
     /// with which solve budget. In real time a command takes effect at the
     /// next cycle's start, one interval after the state: plan from where the
     /// car will be then, under the command it executes now. With no verified
-    /// plan to warm-start from, a cold solve needs more than one cycle:
-    /// command the next cycle at once (the old plan shifted, else the
+    /// plan to warm-start from, IPOPT's cold solve needs more than one
+    /// cycle: command the next cycle at once (the old plan shifted, else the
     /// fallback) and plan the one after, from where that command takes the
-    /// car, with one more cycle of time. Lockstep answers this cycle: the
+    /// car, with one more cycle of time. The SQP's cold solve fits one cycle. Lockstep answers this cycle: the
     /// sim waits.
     fn target(&mut self, state: &StateMsg, tube: &TubeMsg) -> Result<Target, String> {
         if self.lockstep {
@@ -311,6 +311,7 @@ impl Loop {
             .predict_next_interval(&state.state, &executing);
         if !self.controller.would_plan(tube.obstacle_present)
             || self.controller.has_warm_start_for(next)
+            || self.controller.cold_solve_fits_a_cycle()
         {
             return Ok(Target {
                 cycle: next,

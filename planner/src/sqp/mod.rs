@@ -44,6 +44,10 @@ pub struct SqpSettings {
     /// A feasible point is converged when the QP predicts less decrease of
     /// the peak than this (degrees).
     pub objective_tolerance: f64,
+    /// A feasible point is converged when its peak fell by less than
+    /// `stall_tolerance_deg` over the last `stall_iterations` iterations.
+    pub stall_iterations: usize,
+    pub stall_tolerance_deg: f64,
     pub max_qp_changes: usize,
     /// Iterations without a 0.1% fall of the violation, while the QP cannot
     /// remove it, before the problem is called locally infeasible.
@@ -66,6 +70,8 @@ impl Default for SqpSettings {
             feasibility_tolerance: 1e-7,
             step_tolerance: 1e-7,
             objective_tolerance: 1e-6,
+            stall_iterations: 8,
+            stall_tolerance_deg: 1e-5,
             max_qp_changes: 2000,
             max_stalled_iterations: 15,
             initial_trust_radius: 1.0,
@@ -268,6 +274,8 @@ impl Sqp {
         let mut violation = self.rows.violation(&self.g, s);
         let mut rows_filled = false;
         let mut least_violation = f64::INFINITY;
+        // The peak at the last consecutive feasible iterations, oldest first.
+        let mut recent_peaks: Vec<f64> = Vec::with_capacity(self.settings.stall_iterations);
         let mut stalled = 0;
         self.trust_radius = self.settings.initial_trust_radius;
         loop {
@@ -378,8 +386,23 @@ impl Sqp {
             // keep proposing moves along the plateau).
             let no_step = step_size <= self.settings.step_tolerance
                 && self.step[nc].abs() <= self.settings.step_tolerance;
+            // Also converged: feasible, and the peak fell by less than the
+            // stall tolerance over the last iterations (a plateau the trust
+            // region crawls along; the verifier still judges the point).
+            let window = self.settings.stall_iterations;
+            if violation <= self.settings.feasibility_tolerance {
+                if window > 0 && recent_peaks.len() == window {
+                    recent_peaks.remove(0);
+                }
+                recent_peaks.push(s);
+            } else {
+                recent_peaks.clear();
+            }
+            let crawling = window > 0
+                && recent_peaks.len() == window
+                && recent_peaks[0] - s <= self.settings.stall_tolerance_deg;
             if violation <= self.settings.feasibility_tolerance
-                && (no_step || predicted <= self.settings.objective_tolerance)
+                && (no_step || predicted <= self.settings.objective_tolerance || crawling)
             {
                 info.status = SqpStatus::Converged;
                 return (s, info);
