@@ -1,4 +1,4 @@
-//! Real time: kill -9 of perception-stub mid-manoeuvre, restarted 0.3 s
+//! Real time: kill -9 of perception-stub mid-manoeuvre, restarted 0.2 s
 //! later (inside the planner's 500 ms tube-age bound). The planner keeps
 //! planning on the last tube it has (the tube is fixed to the road), accepts
 //! the restarted process's tubes (a new publisher, sequence from 0), and the
@@ -25,7 +25,10 @@ fn perception_killed_in_real_time_the_planner_keeps_the_last_tube() {
     processes.wait_for_plans("audit.jsonl", 10);
     processes.kill("perception");
     let killed_after = processes.audit("audit.jsonl").len();
-    std::thread::sleep(Duration::from_millis(300));
+    // 0.2 s: with up to a cycle before the kill and the restart's own start-up,
+    // the last tube is then still inside the 500 ms age bound (0.3 s was not,
+    // once in a full-suite run).
+    std::thread::sleep(Duration::from_millis(200));
     processes.spawn("perception-restarted", processes.command("perception-stub"));
 
     let output = sim.wait_with_output().expect("sim finished");
@@ -60,7 +63,7 @@ fn perception_killed_in_real_time_the_planner_keeps_the_last_tube() {
         String::from_utf8_lossy(&output.stderr)
     );
     row.behaviour = format!(
-        "perception gone 0.3 s: the planner planned on its last tube (within the 500 ms age bound), no stale-input fallback; the restarted process's tubes accepted; {} cycles after the kill: {} verified plans, {shifted} on the previous plan shifted (deadline misses); {}",
+        "perception gone 0.2 s: the planner planned on its last tube (within the 500 ms age bound), no stale-input fallback; the restarted process's tubes accepted; {} cycles after the kill: {} verified plans, {shifted} on the previous plan shifted (deadline misses); {}",
         after.len(),
         after.len() - shifted,
         stdout.lines().next().unwrap_or_default().trim_start_matches("vehicle-sim: ")

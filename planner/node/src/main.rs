@@ -13,7 +13,7 @@ use std::time::Duration;
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_planner::audit::AuditLayer;
 use cis_planner::mpc::MpcController;
-use cis_planner::{Planner, PlannerOptions};
+use cis_planner::{Planner, PlannerOptions, SolverKind};
 use cis_transport::{services, Receiver};
 use clap::Parser;
 use iceoryx2::prelude::*;
@@ -35,6 +35,10 @@ pub struct Args {
     /// Steer the rear axle too.
     #[arg(long)]
     pub four_wheel: bool,
+    /// The NLP solver: the dense SQP (a cold solve fits one cycle) or IPOPT
+    /// (its cold solve gets a bridge cycle).
+    #[arg(long, value_enum, default_value = "sqp")]
+    pub solver: Solver,
     /// A state older than this at the start of a cycle is stale: fall back, ms.
     #[arg(long, value_name = "MS", default_value_t = 250.0)]
     pub max_state_age: f64,
@@ -48,6 +52,12 @@ pub struct Args {
     /// restarted process starts a new sequence that subscribers accept).
     #[arg(long)]
     pub publisher_id: Option<u32>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Solver {
+    Sqp,
+    Ipopt,
 }
 
 fn main() -> ExitCode {
@@ -102,6 +112,10 @@ fn run(args: &Args) -> Result<(), String> {
     };
     let options = PlannerOptions {
         four_wheel: args.four_wheel,
+        solver: match args.solver {
+            Solver::Sqp => SolverKind::Sqp,
+            Solver::Ipopt => SolverKind::Ipopt,
+        },
         max_solve_time: deadline,
         ..PlannerOptions::default()
     };
