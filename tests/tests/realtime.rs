@@ -55,9 +55,9 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
     assert!(states_flagged, "{stdout}");
 
     // The restarted planner answers from its first cycle and is back to
-    // verified plans within two. Without a plan to warm-start from, it
-    // bridges the next cycle with the flagged fallback and gives its cold
-    // solve two cycles (see README, Real time).
+    // verified plans within two. Without a plan to warm-start from it solves
+    // cold: the SQP within the cycle (IPOPT would bridge the next cycle with
+    // the flagged fallback and take two; see README, Real time).
     let second = processes.audit("audit-second.jsonl");
     let triggered: Vec<&serde_json::Value> =
         second.iter().filter(|l| l["kind"] != "cruise").collect();
@@ -78,7 +78,7 @@ fn planner_killed_in_real_time_the_sim_holds_and_the_restart_recovers() {
         .and_then(|l| l["cycle"].as_u64())
         .unwrap_or(0);
     row.behaviour = format!(
-        "sim held the steering {held_s:.2} s (flagged in the state, logged); restarted planner bridged with the fallback and planned ahead; {}",
+        "sim held the steering {held_s:.2} s (flagged in the state, logged); restarted planner cold-solved without a warm start (the SQP within the cycle; IPOPT bridges a cycle); {}",
         stdout.lines().next().unwrap_or_default().trim_start_matches("vehicle-sim: ")
     );
     row.recovery_cycles = Some(first_plan as u64 + 1);

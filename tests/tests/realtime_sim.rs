@@ -53,7 +53,7 @@ fn sim_killed_in_real_time_the_new_run_gets_verified_plans() {
         String::from_utf8_lossy(&output.stderr)
     );
     row.behaviour = format!(
-        "planner took the new state publisher's sequence from 0 and answered the new run from its cycle 0 (bridge, then a cold plan); second run: {}",
+        "planner took the new state publisher's sequence from 0 and answered the new run from its cycle 0 (a cold plan); second run: {}",
         stdout.lines().next().unwrap_or_default().trim_start_matches("vehicle-sim: ")
     );
     row.recovery_cycles = Some(first_plan as u64 + 1);
