@@ -47,30 +47,6 @@ fn main() {
             info
         );
     }
-    // The five guesses of the scenario test.
-    let guesses: Vec<Vec<f64>> = vec![
-        vec![0.0; 30],
-        (0..30).map(|j| 0.3 * (j as f64 * 0.4).sin()).collect(),
-        (0..30)
-            .map(|j| {
-                if j < 5 {
-                    0.5
-                } else if j < 12 {
-                    -0.4
-                } else {
-                    0.0
-                }
-            })
-            .collect(),
-        (0..30).map(|j| -0.2 * (j as f64 * 0.9).cos()).collect(),
-        (0..30).map(|j| 0.1 * ((j % 7) as f64 - 3.0)).collect(),
-    ];
-    for guess in guesses {
-        sqp.forget();
-        let mut g = guess.clone();
-        let (s, info) = sqp.solve(&data, &mut g, None, None);
-        println!("guess: peak {s:.4} {:?}", info);
-    }
     // Warm: the state 100 ms along the plan, the controls shifted.
     let mut peak = None;
     let mut cold_u = u.clone();

@@ -283,60 +283,51 @@ impl Planner {
             warm_started = warm
         )
         .entered();
-        let solution = match &mut self.backend {
-            Backend::Ipopt {
-                cold,
-                warm: warm_solver,
-            } => {
+        // The SQP first, if it is the backend; IPOPT for its backend and
+        // behind an SQP solve that did not finish (cold, from the same start).
+        let attempt = match &mut self.backend {
+            Backend::Sqp { sqp, .. } => Some(sqp_solve(
+                sqp,
+                &self.options,
+                &self.layout,
+                &data,
+                &self.start,
+                warm,
+                deadline,
+            )),
+            Backend::Ipopt { .. } => None,
+        };
+        let solution = match attempt {
+            Some(sqp) if !sqp_unfinished(sqp.status) => sqp,
+            attempt => {
+                let (solver, multipliers) = match &mut self.backend {
+                    Backend::Ipopt {
+                        cold,
+                        warm: warm_solver,
+                    } => (if warm { warm_solver } else { cold }, multipliers.as_ref()),
+                    Backend::Sqp { fallback, .. } => (fallback, None),
+                };
+                if let Some(sqp) = &attempt {
+                    tracing::info!(
+                        status = %sqp.status,
+                        iterations = sqp.iterations,
+                        "the SQP did not finish; IPOPT solves from the same start"
+                    );
+                }
                 let mut ocp = Ocp {
                     layout: &self.layout,
                     data: &data,
                     workspace: &mut self.workspace,
                     options: &self.options,
                     start: &self.start,
-                    multipliers: multipliers.as_ref(),
+                    multipliers,
                 };
-                let solver = if warm { warm_solver } else { cold };
-                solver.solve(&mut ocp, deadline)?
-            }
-            Backend::Sqp { sqp, fallback } => {
-                let solution = sqp_solve(
-                    sqp,
-                    &self.options,
-                    &self.layout,
-                    &data,
-                    &self.start,
-                    warm,
-                    deadline,
-                );
-                let unfinished = matches!(
-                    solution.status,
-                    SolveStatus::MaximumIterationsExceeded
-                        | SolveStatus::SearchDirectionTooSmall
-                        | SolveStatus::ErrorInStepComputation
-                        | SolveStatus::InvalidNumberDetected
-                );
-                if unfinished {
-                    tracing::info!(
-                        status = %solution.status,
-                        iterations = solution.iterations,
-                        "the SQP did not finish; IPOPT solves from the same start"
-                    );
-                    let mut ocp = Ocp {
-                        layout: &self.layout,
-                        data: &data,
-                        workspace: &mut self.workspace,
-                        options: &self.options,
-                        start: &self.start,
-                        multipliers: None,
-                    };
-                    let mut backup = fallback.solve(&mut ocp, deadline)?;
-                    backup.iterations += solution.iterations;
-                    backup.solve_time_s += solution.solve_time_s;
-                    backup
-                } else {
-                    solution
+                let mut solution = solver.solve(&mut ocp, deadline)?;
+                if let Some(sqp) = attempt {
+                    solution.iterations += sqp.iterations;
+                    solution.solve_time_s += sqp.solve_time_s;
                 }
+                solution
             }
         };
         solve_span.record("iterations", solution.iterations as u64);
@@ -454,6 +445,19 @@ impl Planner {
     }
 }
 
+/// An SQP end that IPOPT should retry: the iteration limit, a collapsed
+/// trust region, a failed QP, a non-finite simulation. Not a deadline or a
+/// locally infeasible problem (IPOPT would only spend longer on it).
+fn sqp_unfinished(status: SolveStatus) -> bool {
+    matches!(
+        status,
+        SolveStatus::MaximumIterationsExceeded
+            | SolveStatus::SearchDirectionTooSmall
+            | SolveStatus::ErrorInStepComputation
+            | SolveStatus::InvalidNumberDetected
+    )
+}
+
 /// One SQP solve from `start` (the epigraph layout's `[controls, s]`),
 /// reported in IPOPT's terms. A cold solve starts a fresh quasi-Newton
 /// matrix; a warm one shifts the last solve's.
@@ -467,10 +471,6 @@ fn sqp_solve(
     deadline: Option<Instant>,
 ) -> Solution {
     let started = Instant::now();
-    let sqp_data = ProblemData {
-        objective_rho: crate::options::SEED_RHO,
-        ..data.clone()
-    };
     if warm {
         sqp.shift();
     } else {
@@ -478,7 +478,7 @@ fn sqp_solve(
     }
     let mut u = start[..layout.controls].to_vec();
     let peak = warm.then(|| start[layout.epigraph_column()]);
-    let (s, info) = sqp.solve(&sqp_data, &mut u, peak, deadline);
+    let (s, info) = sqp.solve(data, &mut u, peak, deadline);
     let status = match info.status {
         SqpStatus::Converged => SolveStatus::Succeeded,
         SqpStatus::LocallyInfeasible => SolveStatus::InfeasibleProblemDetected,

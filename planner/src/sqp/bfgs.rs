@@ -7,6 +7,8 @@ pub struct DampedBfgs {
     n: usize,
     pub matrix: Vec<f64>,
     bs: Vec<f64>,
+    /// The matrix before a shift.
+    previous: Vec<f64>,
     /// Updates skipped (a step too small to carry curvature).
     pub skipped: usize,
 }
@@ -17,6 +19,7 @@ impl DampedBfgs {
             n,
             matrix: vec![0.0; n * n],
             bs: vec![0.0; n],
+            previous: vec![0.0; n * n],
             skipped: 0,
         };
         bfgs.reset(initial_scale);
@@ -74,7 +77,8 @@ impl DampedBfgs {
         if block < 2 || n % block != 0 {
             return;
         }
-        let old = self.matrix.clone();
+        self.previous.copy_from_slice(&self.matrix);
+        let old = &self.previous;
         let shifted = |i: usize| -> Option<usize> {
             let (b, k) = (i / block, i % block);
             (k + 1 < block).then_some(b * block + k + 1)

@@ -45,9 +45,9 @@ pub struct SqpSettings {
     /// the peak than this (degrees).
     pub objective_tolerance: f64,
     /// A feasible point is converged when its peak fell by less than
-    /// `stall_tolerance_deg` over the last `stall_iterations` iterations.
-    pub stall_iterations: usize,
-    pub stall_tolerance_deg: f64,
+    /// `plateau_tolerance_deg` over the last `plateau_iterations` iterations.
+    pub plateau_iterations: usize,
+    pub plateau_tolerance_deg: f64,
     pub max_qp_changes: usize,
     /// Iterations without a 0.1% fall of the violation, while the QP cannot
     /// remove it, before the problem is called locally infeasible.
@@ -70,8 +70,8 @@ impl Default for SqpSettings {
             feasibility_tolerance: 1e-7,
             step_tolerance: 1e-7,
             objective_tolerance: 1e-6,
-            stall_iterations: 8,
-            stall_tolerance_deg: 1e-5,
+            plateau_iterations: 8,
+            plateau_tolerance_deg: 1e-5,
             max_qp_changes: 2000,
             max_stalled_iterations: 15,
             initial_trust_radius: 1.0,
@@ -85,7 +85,8 @@ impl Default for SqpSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SqpStatus {
     Converged,
-    /// The penalty reached its bound with the linearised rows still violated.
+    /// The QP cannot remove the violation, at the largest penalty or while
+    /// the violation has stopped falling (`max_stalled_iterations`).
     LocallyInfeasible,
     IterationLimit,
     DeadlineExceeded,
@@ -153,6 +154,8 @@ pub struct Sqp {
     trust_radius: f64,
     /// The last QP's active rows, the next QP's starting guess.
     active_hint: Vec<usize>,
+    /// The peak at the last consecutive feasible iterations, oldest first.
+    recent_peaks: Vec<f64>,
     shifted_rows: Vec<Option<usize>>,
 }
 
@@ -200,6 +203,7 @@ impl Sqp {
             penalty: settings.initial_penalty,
             trust_radius: settings.initial_trust_radius,
             active_hint: Vec::with_capacity(n),
+            recent_peaks: Vec::with_capacity(settings.plateau_iterations),
             shifted_rows: rows.shifted_rows(&layout),
             dense_index,
             rows,
@@ -231,11 +235,14 @@ impl Sqp {
         self.bfgs
             .shift(self.layout.intervals, self.settings.initial_hessian);
         let shifted = &self.shifted_rows;
-        self.active_hint = self
-            .active_hint
-            .iter()
-            .filter_map(|&row| shifted.get(row).copied().flatten())
-            .collect();
+        let mut kept = 0;
+        for i in 0..self.active_hint.len() {
+            if let Some(row) = shifted.get(self.active_hint[i]).copied().flatten() {
+                self.active_hint[kept] = row;
+                kept += 1;
+            }
+        }
+        self.active_hint.truncate(kept);
     }
 
     /// Solves from controls `u` (changed in place to the result) and peak
@@ -274,8 +281,7 @@ impl Sqp {
         let mut violation = self.rows.violation(&self.g, s);
         let mut rows_filled = false;
         let mut least_violation = f64::INFINITY;
-        // The peak at the last consecutive feasible iterations, oldest first.
-        let mut recent_peaks: Vec<f64> = Vec::with_capacity(self.settings.stall_iterations);
+        self.recent_peaks.clear();
         let mut stalled = 0;
         self.trust_radius = self.settings.initial_trust_radius;
         loop {
@@ -389,18 +395,19 @@ impl Sqp {
             // Also converged: feasible, and the peak fell by less than the
             // stall tolerance over the last iterations (a plateau the trust
             // region crawls along; the verifier still judges the point).
-            let window = self.settings.stall_iterations;
+            let window = self.settings.plateau_iterations;
+            let recent = &mut self.recent_peaks;
             if violation <= self.settings.feasibility_tolerance {
-                if window > 0 && recent_peaks.len() == window {
-                    recent_peaks.remove(0);
+                if window > 0 && recent.len() == window {
+                    recent.remove(0);
                 }
-                recent_peaks.push(s);
+                recent.push(s);
             } else {
-                recent_peaks.clear();
+                recent.clear();
             }
             let crawling = window > 0
-                && recent_peaks.len() == window
-                && recent_peaks[0] - s <= self.settings.stall_tolerance_deg;
+                && recent.len() == window
+                && recent[0] - s <= self.settings.plateau_tolerance_deg;
             if violation <= self.settings.feasibility_tolerance
                 && (no_step || predicted <= self.settings.objective_tolerance || crawling)
             {
