@@ -14,54 +14,28 @@ pub fn derivative(
     rates: &SteeringRates,
 ) -> StateVector {
     let (sin_psi, cos_psi) = state[PSI].sin_cos();
-    let (u, v, omega) = (state[U], state[V], state[OMEGA]);
-    let front = axle_force(
-        params,
-        params.front_normal_force_n(),
-        params.front_axle_m,
-        state,
-        DELTA_F,
-    );
-    let rear = axle_force(
-        params,
-        params.rear_normal_force_n(),
-        params.rear_axle_position_m(),
-        state,
-        DELTA_R,
-    );
-    [
-        u * cos_psi - v * sin_psi,
-        u * sin_psi + v * cos_psi,
-        omega,
-        0.0,
-        -u * omega + (front.lateral_n + rear.lateral_n) / params.mass_kg,
-        (front.lateral_n * params.front_axle_m - rear.lateral_n * params.rear_axle_m)
-            / params.yaw_inertia_kg_m2,
-        rates[0],
-        rates[1],
-    ]
+    let [front, rear] = axle_forces(params, state);
+    rate_of_change(params, state, rates, sin_psi, cos_psi, &front, &rear)
 }
 
 /// Jacobian of [`derivative`] with respect to the state, row-major:
 /// `a[i][j] = d f_i / d x_j`. The control enters linearly (only the two
 /// steering-angle rows, with coefficient 1), so it needs no Jacobian.
 pub fn state_jacobian(params: &VehicleParams, state: &StateVector) -> [[f64; NX]; NX] {
+    derivative_and_jacobian(params, state, &[0.0, 0.0]).1
+}
+
+/// [`derivative`] and [`state_jacobian`] together, sharing the trigonometry
+/// (which is most of their cost); RK4's sensitivities need both per stage.
+pub fn derivative_and_jacobian(
+    params: &VehicleParams,
+    state: &StateVector,
+    rates: &SteeringRates,
+) -> (StateVector, [[f64; NX]; NX]) {
     let (sin_psi, cos_psi) = state[PSI].sin_cos();
     let (u, v, omega) = (state[U], state[V], state[OMEGA]);
-    let front = axle_force(
-        params,
-        params.front_normal_force_n(),
-        params.front_axle_m,
-        state,
-        DELTA_F,
-    );
-    let rear = axle_force(
-        params,
-        params.rear_normal_force_n(),
-        params.rear_axle_position_m(),
-        state,
-        DELTA_R,
-    );
+    let [front, rear] = axle_forces(params, state);
+    let rate = rate_of_change(params, state, rates, sin_psi, cos_psi, &front, &rear);
     let mut a = [[0.0; NX]; NX];
     a[0][PSI] = -u * sin_psi - v * cos_psi;
     a[0][U] = cos_psi;
@@ -88,7 +62,49 @@ pub fn state_jacobian(params: &VehicleParams, state: &StateVector) -> [[f64; NX]
     }
     a[4][U] -= omega;
     a[4][OMEGA] -= u;
-    a
+    (rate, a)
+}
+
+fn axle_forces(params: &VehicleParams, state: &StateVector) -> [AxleForce; 2] {
+    [
+        axle_force(
+            params,
+            params.front_normal_force_n(),
+            params.front_axle_m,
+            state,
+            DELTA_F,
+        ),
+        axle_force(
+            params,
+            params.rear_normal_force_n(),
+            params.rear_axle_position_m(),
+            state,
+            DELTA_R,
+        ),
+    ]
+}
+
+fn rate_of_change(
+    params: &VehicleParams,
+    state: &StateVector,
+    rates: &SteeringRates,
+    sin_psi: f64,
+    cos_psi: f64,
+    front: &AxleForce,
+    rear: &AxleForce,
+) -> StateVector {
+    let (u, v, omega) = (state[U], state[V], state[OMEGA]);
+    [
+        u * cos_psi - v * sin_psi,
+        u * sin_psi + v * cos_psi,
+        omega,
+        0.0,
+        -u * omega + (front.lateral_n + rear.lateral_n) / params.mass_kg,
+        (front.lateral_n * params.front_axle_m - rear.lateral_n * params.rear_axle_m)
+            / params.yaw_inertia_kg_m2,
+        rates[0],
+        rates[1],
+    ]
 }
 
 /// Tire slip angle of one axle, eq. (12): `alpha = delta - atan((v + omega L) / u)`,

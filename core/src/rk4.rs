@@ -1,7 +1,7 @@
 //! Classic fourth-order Runge–Kutta step of the model, with the step's
 //! exact Jacobians for forward sensitivities.
 
-use crate::model::{derivative, state_jacobian};
+use crate::model::{derivative, derivative_and_jacobian};
 use crate::params::VehicleParams;
 use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R, NX};
 
@@ -39,20 +39,16 @@ pub fn step_with_jacobian(
     step_s: f64,
 ) -> (StateVector, StepJacobian) {
     let h = step_s;
-    let k1 = derivative(params, state, rates);
+    let (k1, a1) = derivative_and_jacobian(params, state, rates);
     let s2 = axpy(state, 0.5 * h, &k1);
-    let k2 = derivative(params, &s2, rates);
+    let (k2, a2) = derivative_and_jacobian(params, &s2, rates);
     let s3 = axpy(state, 0.5 * h, &k2);
-    let k3 = derivative(params, &s3, rates);
+    let (k3, a3) = derivative_and_jacobian(params, &s3, rates);
     let s4 = axpy(state, h, &k3);
-    let k4 = derivative(params, &s4, rates);
+    let (k4, a4) = derivative_and_jacobian(params, &s4, rates);
 
     // Stage sensitivities M_k = d k_k / d x and N_k = d k_k / d u, with the
     // control entering f as the identity on the two steering rows (B).
-    let a1 = state_jacobian(params, state);
-    let a2 = state_jacobian(params, &s2);
-    let a3 = state_jacobian(params, &s3);
-    let a4 = state_jacobian(params, &s4);
     let b = control_matrix();
     let m1 = a1;
     let m2 = mat_mul(&a2, &identity_plus(0.5 * h, &m1));

@@ -36,7 +36,7 @@ pub struct QpWorkspace {
     d: Vec<f64>,
     z: Vec<f64>,
     step: Vec<f64>,
-    slack: Vec<f64>,
+    screen: RowScreen,
     /// Active rows and their multipliers, in entry order.
     pub active: Vec<usize>,
     pub multipliers: Vec<f64>,
@@ -53,7 +53,7 @@ impl QpWorkspace {
             d: vec![0.0; n],
             z: vec![0.0; n],
             step: vec![0.0; n],
-            slack: vec![0.0; m],
+            screen: RowScreen::new(m),
             active: Vec::with_capacity(n),
             multipliers: Vec::with_capacity(n),
             changes: 0,
@@ -112,26 +112,15 @@ pub fn solve(
         start_from_hint(ws, gradient, rows, hint, &mut r_norm, x);
     }
     let mut objective = objective_value(hessian, gradient, x, n, &mut ws.d);
+    ws.screen.reset(rows, n, x);
 
     loop {
-        // The most violated row not yet active.
-        for i in 0..m {
-            ws.slack[i] = dot(rows.row(i, n), x) + rows.b[i];
-        }
-        for &i in &ws.active {
-            ws.slack[i] = f64::INFINITY;
-        }
-        let Some((entering, &worst)) = ws
-            .slack
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))
+        let Some((entering, worst)) =
+            ws.screen
+                .most_violated(rows, n, x, feasibility_tolerance, &ws.active)
         else {
             return Ok(objective);
         };
-        if worst >= -feasibility_tolerance {
-            return Ok(objective);
-        }
         let normal = rows.row(entering, n);
         let mut entering_slack = worst;
         let mut entering_multiplier = 0.0;
@@ -188,6 +177,7 @@ pub fn solve(
             for i in 0..n {
                 x[i] += t * ws.z[i];
             }
+            ws.screen.moved(t * dot(&ws.z, &ws.z).sqrt());
             objective += t * z_normal * (0.5 * t + entering_multiplier);
             for k in 0..q {
                 ws.multipliers[k] -= t * ws.step[k];
@@ -204,6 +194,89 @@ pub fn solve(
             delete_row(ws, leaving.expect("partial step is finite"));
             entering_slack = dot(normal, x) + rows.b[entering];
         }
+    }
+}
+
+/// Finds the most violated row without evaluating every row at every
+/// active-set change. Each row keeps the slack it had when last evaluated and
+/// the distance `x` has travelled since (an upper bound on `|x - x_then|_2`
+/// by the triangle inequality); a row whose slack cannot have fallen below
+/// the tolerance, `slack_then - |a_i|_2 * travelled >= -tol`, is skipped.
+/// Most of the ~2000 rows are far from active, so most changes evaluate a
+/// few hundred rows instead of all of them; the chosen row is the same.
+#[derive(Debug, Clone)]
+struct RowScreen {
+    slack: Vec<f64>,
+    /// `|a_i|_2`.
+    norm: Vec<f64>,
+    /// The odometer reading when row `i` was last evaluated.
+    evaluated_at: Vec<f64>,
+    odometer: f64,
+    active: Vec<bool>,
+}
+
+impl RowScreen {
+    fn new(m: usize) -> Self {
+        Self {
+            slack: vec![0.0; m],
+            norm: vec![0.0; m],
+            evaluated_at: vec![0.0; m],
+            odometer: 0.0,
+            active: vec![false; m],
+        }
+    }
+
+    /// Evaluates every row at `x`.
+    fn reset(&mut self, rows: &Rows<'_>, n: usize, x: &[f64]) {
+        self.odometer = 0.0;
+        for i in 0..rows.b.len() {
+            let a = rows.row(i, n);
+            self.slack[i] = dot(a, x) + rows.b[i];
+            self.norm[i] = dot(a, a).sqrt();
+            self.evaluated_at[i] = 0.0;
+        }
+    }
+
+    /// `x` moved by `distance` in the 2-norm.
+    fn moved(&mut self, distance: f64) {
+        self.odometer += distance;
+    }
+
+    /// The most violated inactive row and its slack, if one is violated by
+    /// more than `tolerance`.
+    fn most_violated(
+        &mut self,
+        rows: &Rows<'_>,
+        n: usize,
+        x: &[f64],
+        tolerance: f64,
+        active: &[usize],
+    ) -> Option<(usize, f64)> {
+        // Flags set for this scan only, so the active set has one owner.
+        for &i in active {
+            self.active[i] = true;
+        }
+        // Rounding in the bound, far below any tolerance in use.
+        let threshold = -tolerance + 1e-12;
+        let mut worst: Option<(usize, f64)> = None;
+        for i in 0..rows.b.len() {
+            if self.active[i]
+                || self.slack[i] - self.norm[i] * (self.odometer - self.evaluated_at[i])
+                    >= threshold
+            {
+                continue;
+            }
+            let slack = dot(rows.row(i, n), x) + rows.b[i];
+            self.slack[i] = slack;
+            self.evaluated_at[i] = self.odometer;
+            if slack < -tolerance && worst.is_none_or(|(_, w)| slack < w) {
+                worst = Some((i, slack));
+            }
+        }
+        for &i in active {
+            self.active[i] = false;
+        }
+        worst
     }
 }
 
@@ -326,8 +399,22 @@ fn mat_t_vec(m: &[f64], v: &[f64], out: &mut [f64], n: usize) {
     }
 }
 
+/// In four lanes, so that the compiler can vectorise it.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let mut lanes = [0.0; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4
+        .remainder()
+        .iter()
+        .zip(b4.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            lanes[k] += x[k] * y[k];
+        }
+    }
+    (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + tail
 }
 
 /// Rotates `d` so that only its first `q + 1` entries are nonzero (rotating
