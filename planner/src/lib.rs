@@ -24,5 +24,5 @@ pub mod sqp;
 pub use error::PlanError;
 pub use ipopt::SolveStatus;
 pub use options::{ConstraintForm, ObjectiveForm, PlannerOptions, SolverKind, SEED_RHO};
-pub use plan::{Plan, SolveInfo};
+pub use plan::{Plan, SolveInfo, SolvedBy};
 pub use planner::{solve, Planner};

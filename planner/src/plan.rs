@@ -22,12 +22,32 @@ pub struct Plan {
     pub(crate) warm: WarmStart,
 }
 
+/// Which solver produced a plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolvedBy {
+    Sqp,
+    Ipopt,
+    /// IPOPT, re-solving after the SQP stopped unfinished with this status.
+    IpoptAfterSqp(SolveStatus),
+}
+
+impl std::fmt::Display for SolvedBy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sqp => f.write_str("SQP"),
+            Self::Ipopt => f.write_str("IPOPT"),
+            Self::IpoptAfterSqp(status) => write!(f, "IPOPT (after the SQP stopped: {status})"),
+        }
+    }
+}
+
 /// Solver statistics of one plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveInfo {
+    pub solved_by: SolvedBy,
     pub status: SolveStatus,
     pub iterations: usize,
-    /// Wall time of the IPOPT call, s.
+    /// Wall time of the solver calls (both, after a fallback), s.
     pub solve_time_s: f64,
     /// The solver's objective: `s` or the KS peak, degrees.
     pub objective: f64,

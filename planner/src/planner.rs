@@ -16,7 +16,7 @@ use crate::ocp::eval::{ensure_values, ProblemData, Workspace};
 use crate::ocp::layout::{EdgeRows, Layout, SlipRows};
 use crate::ocp::Ocp;
 use crate::options::{ConstraintForm, IpoptOption, ObjectiveForm, PlannerOptions, SolverKind};
-use crate::plan::{Plan, SolveInfo, WarmStart};
+use crate::plan::{Plan, SolveInfo, SolvedBy, WarmStart};
 use crate::sqp::{Sqp, SqpStatus};
 
 /// The solver behind a planner.
@@ -297,8 +297,8 @@ impl Planner {
             )),
             Backend::Ipopt { .. } => None,
         };
-        let solution = match attempt {
-            Some(sqp) if !sqp_unfinished(sqp.status) => sqp,
+        let (solution, solved_by) = match attempt {
+            Some(sqp) if !sqp_unfinished(sqp.status) => (sqp, SolvedBy::Sqp),
             attempt => {
                 let (solver, multipliers) = match &mut self.backend {
                     Backend::Ipopt {
@@ -323,11 +323,15 @@ impl Planner {
                     multipliers,
                 };
                 let mut solution = solver.solve(&mut ocp, deadline)?;
-                if let Some(sqp) = attempt {
-                    solution.iterations += sqp.iterations;
-                    solution.solve_time_s += sqp.solve_time_s;
-                }
-                solution
+                let solved_by = match attempt {
+                    Some(sqp) => {
+                        solution.iterations += sqp.iterations;
+                        solution.solve_time_s += sqp.solve_time_s;
+                        SolvedBy::IpoptAfterSqp(sqp.status)
+                    }
+                    None => SolvedBy::Ipopt,
+                };
+                (solution, solved_by)
             }
         };
         solve_span.record("iterations", solution.iterations as u64);
@@ -359,6 +363,7 @@ impl Planner {
             four_wheel: self.options.four_wheel,
             peak_slip_deg: verdict.peak_slip_deg,
             info: SolveInfo {
+                solved_by,
                 status: solution.status,
                 iterations: solution.iterations,
                 solve_time_s: solution.solve_time_s,

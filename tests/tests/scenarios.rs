@@ -191,6 +191,10 @@ fn five_initial_guesses_reach_the_same_peak() {
                 .solve_from_guess(&scenario.initial_state, &scenario.tube, guess)
                 .unwrap();
             assert_verified(&plan);
+            eprintln!(
+                "guess: peak {:.4} deg, {} in {} iterations",
+                plan.peak_slip_deg, plan.info.solved_by, plan.info.iterations
+            );
             plan.peak_slip_deg
         })
         .collect();

@@ -360,17 +360,23 @@ pub fn ensure_derivatives(
             &rates(layout, x, interval),
             data.step_s,
         );
-        // S_next = Phi_x S + Phi_u E_interval, over the columns that can be nonzero.
+        // S_next = Phi_x S + Phi_u E_interval, over the columns that can be
+        // nonzero, a row of S at a time (contiguous, so it vectorises);
+        // Phi_x's structural zeros (x and y feed nothing back) are skipped.
         let active = interval + 1;
         for r in 0..NX {
             for axis in 0..layout.axes {
                 let base = layout.control_column(axis, 0);
-                for c in base..base + active {
-                    let mut sum = 0.0;
-                    for k in 0..NX {
-                        sum += step.d_state[r][k] * ws.sensitivity[k * n + c];
+                let next = &mut ws.sensitivity_next[r * n + base..r * n + base + active];
+                next.fill(0.0);
+                for (k, &d) in step.d_state[r].iter().enumerate() {
+                    if d == 0.0 {
+                        continue;
                     }
-                    ws.sensitivity_next[r * n + c] = sum;
+                    let row = &ws.sensitivity[k * n + base..k * n + base + active];
+                    for (out, &s) in next.iter_mut().zip(row) {
+                        *out += d * s;
+                    }
                 }
                 ws.sensitivity_next[r * n + layout.control_column(axis, interval)] +=
                     step.d_rates[r][axis];
@@ -633,8 +639,9 @@ fn project(
         let g = g * scale;
         for axis in 0..layout.axes {
             let base = layout.control_column(axis, 0);
-            for c in base..base + active {
-                out[c] += g * sensitivity[k * n + c];
+            let row = &sensitivity[k * n + base..k * n + base + active];
+            for (o, &s) in out[base..base + active].iter_mut().zip(row) {
+                *o += g * s;
             }
         }
     }

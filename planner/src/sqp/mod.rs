@@ -45,9 +45,14 @@ pub struct SqpSettings {
     /// the peak than this (degrees).
     pub objective_tolerance: f64,
     /// A feasible point is converged when its peak fell by less than
-    /// `plateau_tolerance_deg` over the last `plateau_iterations` iterations.
+    /// `plateau_tolerance_deg` over the last `plateau_iterations` iterations,
+    /// each with a violation of at most `plateau_feasibility_tolerance`
+    /// (looser than `feasibility_tolerance`: a crawl along a curved active
+    /// row keeps a violation of a few 1e-7, still far inside the verifier's
+    /// tolerances).
     pub plateau_iterations: usize,
     pub plateau_tolerance_deg: f64,
+    pub plateau_feasibility_tolerance: f64,
     pub max_qp_changes: usize,
     /// Iterations without a 0.1% fall of the violation, while the QP cannot
     /// remove it, before the problem is called locally infeasible.
@@ -71,7 +76,8 @@ impl Default for SqpSettings {
             step_tolerance: 1e-7,
             objective_tolerance: 1e-6,
             plateau_iterations: 8,
-            plateau_tolerance_deg: 1e-5,
+            plateau_tolerance_deg: 1e-4,
+            plateau_feasibility_tolerance: 1e-6,
             max_qp_changes: 2000,
             max_stalled_iterations: 15,
             initial_trust_radius: 1.0,
@@ -397,7 +403,7 @@ impl Sqp {
             // region crawls along; the verifier still judges the point).
             let window = self.settings.plateau_iterations;
             let recent = &mut self.recent_peaks;
-            if violation <= self.settings.feasibility_tolerance {
+            if violation <= self.settings.plateau_feasibility_tolerance {
                 if window > 0 && recent.len() == window {
                     recent.remove(0);
                 }
@@ -408,8 +414,9 @@ impl Sqp {
             let crawling = window > 0
                 && recent.len() == window
                 && recent[0] - s <= self.settings.plateau_tolerance_deg;
-            if violation <= self.settings.feasibility_tolerance
-                && (no_step || predicted <= self.settings.objective_tolerance || crawling)
+            if crawling
+                || (violation <= self.settings.feasibility_tolerance
+                    && (no_step || predicted <= self.settings.objective_tolerance))
             {
                 info.status = SqpStatus::Converged;
                 return (s, info);
@@ -438,7 +445,7 @@ impl Sqp {
             // Maratos effect).
             let required = 0.1 * predicted.max(0.0);
             let mut accepted =
-                self.try_step(data, u, s, peak_bounds)
+                self.try_step(data, u, peak_bounds)
                     .filter(|&(trial_s, trial_violation)| {
                         merit - (trial_s + self.penalty * trial_violation) >= required
                     });
@@ -494,28 +501,38 @@ impl Sqp {
         }
     }
 
-    /// Evaluates the point `u + du, s + ds` of `self.step` into
-    /// `self.trial`, `self.trial_g`; its peak and violation if finite.
+    /// Evaluates the controls `u + du` of `self.step` into `self.trial`,
+    /// `self.trial_g`; the merit-best peak there and its violation, if finite.
     fn try_step(
         &mut self,
         data: &ProblemData,
         u: &[f64],
-        s: f64,
         peak_bounds: (f64, f64),
     ) -> Option<(f64, f64)> {
         let nc = self.layout.controls;
         for c in 0..nc {
             self.trial[c] = u[c] + self.step[c];
         }
-        let trial_s = (s + self.step[nc]).clamp(peak_bounds.0, peak_bounds.1);
-        eval::constraints(
+        if !eval::constraints(
             &self.layout,
             data,
             &mut self.eval,
             &self.trial,
             &mut self.trial_g,
-        )
-        .then(|| (trial_s, self.rows.violation(&self.trial_g, trial_s)))
+        ) {
+            return None;
+        }
+        // The QP's `s + ds` is only a linear prediction of the new peak;
+        // taking the merit-best `s` at the new controls keeps the model's
+        // violation term honest. Without it, violations of 1e-7 deg in the
+        // slip rows made every predicted decrease mostly infeasibility that
+        // no step removed: the trust region stalled and warm solves crawled
+        // along the plateau for 30 iterations.
+        let trial_s = self
+            .rows
+            .best_peak(&self.trial_g)
+            .clamp(peak_bounds.0, peak_bounds.1);
+        Some((trial_s, self.rows.violation(&self.trial_g, trial_s)))
     }
 
     /// Re-solves the QP with each relaxed row's value taken at the rejected
@@ -542,7 +559,7 @@ impl Sqp {
         let result = self
             .solve_qp()
             .ok()
-            .and_then(|()| self.try_step(data, u, s, peak_bounds))
+            .and_then(|()| self.try_step(data, u, peak_bounds))
             .filter(|&(trial_s, trial_violation)| {
                 trial_s + self.penalty * trial_violation <= merit_to_beat
             });

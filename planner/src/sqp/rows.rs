@@ -138,6 +138,24 @@ impl QpRows {
             .fold(0.0f64, |worst, row| worst.max(-row.value(g, s)))
     }
 
+    /// The merit-optimal peak variable at OCP values `g`: `s` enters only
+    /// the epigraph rows (`-s <= alpha <= s`), so the exact penalty
+    /// `s + M * violation` (any `M > 1`) is least at `s = peak - other`, with
+    /// `peak` the largest slip and `other` the largest violation of the
+    /// rows without `s`. Then the slip rows are violated no more than the
+    /// rest, and the merit never rises above that of any other `s`.
+    pub fn best_peak(&self, g: &[f64]) -> f64 {
+        let (mut peak, mut other) = (f64::NEG_INFINITY, 0.0f64);
+        for row in &self.relaxed {
+            if row.s_coefficient > 0.0 {
+                peak = peak.max(-(row.sign * g[row.ocp_row] + row.constant) / row.s_coefficient);
+            } else {
+                other = other.max(-row.value(g, 0.0));
+            }
+        }
+        peak - other
+    }
+
     /// Fills the relaxed rows at the point `(u, s)` with OCP values `g` and
     /// dense Jacobian `jacobian` (row-major, `controls` columns).
     pub fn fill(&mut self, g: &[f64], jacobian: &[f64], s: f64) {

@@ -45,12 +45,13 @@ pub fn plan_json(plan: &Plan, tube: &DrivableTube, params: &VehicleParams) -> Va
 pub fn summary(plan: &Plan, label: &str) -> String {
     let verdict = &plan.verdict;
     let mut out = format!(
-        "cis plan: {label}\n  verdict: {}\n  peak slip: {:.3} deg (front {:.3}, rear {:.3}; limit {:.1})\n  IPOPT: {} in {} iterations, {:.1} ms\n",
+        "cis plan: {label}\n  verdict: {}\n  peak slip: {:.3} deg (front {:.3}, rear {:.3}; limit {:.1})\n  {}: {} in {} iterations, {:.1} ms\n",
         if plan.feasible() { "FEASIBLE (verified by re-simulation)" } else { "REJECTED by the verifier" },
         plan.peak_slip_deg,
         verdict.peak_front_slip_deg,
         verdict.peak_rear_slip_deg,
         8.0,
+        plan.info.solved_by,
         plan.info.status,
         plan.info.iterations,
         plan.solve_ms(),
