@@ -289,23 +289,17 @@ impl DrivableTube {
     /// distance of the best quadrangle, a lower bound on the Euclidean gap).
     pub fn distance_outside(&self, p: Point) -> f64 {
         (0..self.quadrangles())
-            .map(|k| {
-                let c = self.corners(k);
-                (0..4)
-                    .map(|i| {
-                        let (a, b) = (c[i], c[(i + 1) % 4]);
-                        -cross(unit(sub(b, a)), sub(p, a))
-                    })
-                    // NaN (a bad corner or point) counts as outside.
-                    .fold(f64::NEG_INFINITY, |worst, d| {
-                        if d.is_nan() {
-                            f64::INFINITY
-                        } else {
-                            worst.max(d)
-                        }
-                    })
-            })
+            .map(|k| outside_quadrangle(&quadrangle_edges(&self.corners(k)), p))
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The quadrangles' edges computed once, for checking many points.
+    pub fn containment(&self) -> TubeContainment {
+        TubeContainment {
+            edges: (0..self.quadrangles())
+                .map(|k| quadrangle_edges(&self.corners(k)))
+                .collect(),
+        }
     }
 
     fn check_boundaries_do_not_cross(&self) -> Result<(), TubeError> {
@@ -332,6 +326,44 @@ impl DrivableTube {
         }
         Ok(())
     }
+}
+
+/// [`DrivableTube::distance_outside`] with each edge's start and unit
+/// direction computed once: checking a 301-point trajectory against every
+/// quadrangle then costs no square roots (it took most of the verifier's time).
+#[derive(Debug, Clone)]
+pub struct TubeContainment {
+    edges: Vec<[(Point, Point); 4]>,
+}
+
+impl TubeContainment {
+    /// Same value as [`DrivableTube::distance_outside`].
+    pub fn distance_outside(&self, p: Point) -> f64 {
+        self.edges
+            .iter()
+            .map(|quadrangle| outside_quadrangle(quadrangle, p))
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// Each edge of a quadrangle as (start corner, unit direction).
+fn quadrangle_edges(c: &[Point; 4]) -> [(Point, Point); 4] {
+    std::array::from_fn(|i| (c[i], unit(sub(c[(i + 1) % 4], c[i]))))
+}
+
+/// The largest signed distance of `p` beyond the quadrangle's edges (<= 0 inside).
+fn outside_quadrangle(edges: &[(Point, Point); 4], p: Point) -> f64 {
+    edges
+        .iter()
+        .map(|&(a, direction)| -cross(direction, sub(p, a)))
+        // NaN (a bad corner or point) counts as outside.
+        .fold(f64::NEG_INFINITY, |worst, d| {
+            if d.is_nan() {
+                f64::INFINITY
+            } else {
+                worst.max(d)
+            }
+        })
 }
 
 pub fn sub(a: Point, b: Point) -> Point {
@@ -404,6 +436,27 @@ mod tests {
         assert!((d.left_m + 0.5).abs() < 1e-12 && (d.right_m + 3.5).abs() < 1e-12);
         assert!((tube.distance_outside([15.0, 2.5]) - 0.5).abs() < 1e-12);
         assert!(tube.distance_outside([15.0, 0.0]) < 0.0);
+    }
+
+    #[test]
+    fn precomputed_containment_equals_the_direct_check() {
+        let mut tube = straight(5);
+        tube.left[3][1] += 0.7; // a non-rectangular quadrangle
+        let containment = tube.containment();
+        for p in [
+            [15.0, 2.5],
+            [15.0, 0.0],
+            [-3.0, 9.0],
+            [31.0, 2.6],
+            [f64::NAN, 0.0],
+        ] {
+            let (direct, cached) = (tube.distance_outside(p), containment.distance_outside(p));
+            assert!(
+                direct == cached || (direct.is_nan() && cached.is_nan()),
+                "{p:?}: {direct} vs {cached}"
+            );
+        }
+        assert!((containment.distance_outside([15.0, 2.5]) - 0.5).abs() < 1e-12);
     }
 
     #[test]

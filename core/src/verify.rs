@@ -307,12 +307,13 @@ fn path_margins(
         .collect();
     let peak_front = slips.iter().map(|s| s[0].abs()).fold(0.0, f64::max);
     let peak_rear = slips.iter().map(|s| s[1].abs()).fold(0.0, f64::max);
+    let containment = setup.tube.containment();
     worst(
         Constraint::Tube,
         tol.tube_m,
         &mut trajectory
             .iter()
-            .map(|s| setup.tube.distance_outside([s[X], s[Y]])),
+            .map(|s| containment.distance_outside([s[X], s[Y]])),
     );
     worst(
         Constraint::FrontSlip,
