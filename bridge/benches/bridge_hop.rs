@@ -6,8 +6,13 @@
 //! Also reports the bridge's CPU use from /proc.
 //!
 //!   sudo cargo bench -p bridge --bench bridge_hop
+//!
+//! `CIS_BENCH_KEEP_AWAKE=1` also runs one SCHED_IDLE busy loop per CPU, so
+//! that no vCPU halts between messages: it separates the software path from
+//! the time a hypervisor takes to wake a halted vCPU (which on an idle VM is
+//! most of the hop).
 
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use cis_core::wire::{CommandKind, PlanMsg, StateMsg};
@@ -45,6 +50,39 @@ fn cpu_ticks(pid: u32) -> u64 {
         }
     }
     total
+}
+
+/// Busy loops at SCHED_IDLE (any other thread preempts them at once),
+/// killed on drop.
+struct KeepAwake(Vec<Child>);
+
+impl KeepAwake {
+    fn from_env() -> Self {
+        if std::env::var_os("CIS_BENCH_KEEP_AWAKE").is_none() {
+            return Self(Vec::new());
+        }
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Self(
+            (0..cpus)
+                .map(|cpu| {
+                    Command::new("chrt")
+                        .args(["--idle", "0", "taskset", "-c", &cpu.to_string()])
+                        .args(["sh", "-c", "while :; do :; done"])
+                        .spawn()
+                        .expect("chrt and taskset (util-linux)")
+                })
+                .collect(),
+        )
+    }
+}
+
+impl Drop for KeepAwake {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
 }
 
 fn main() {
@@ -101,6 +139,7 @@ fn main() {
         .stderr(Stdio::null())
         .spawn()
         .expect("cis-monitor");
+    let keep_awake = KeepAwake::from_env();
     std::thread::sleep(Duration::from_millis(2000));
 
     let node = cis_transport::create_node("bridge-bench").expect("node");
@@ -149,6 +188,8 @@ fn main() {
     let elapsed = started.elapsed().as_secs_f64();
     let ticks = cpu_ticks(bridge_pid).saturating_sub(ticks_before);
     let output = monitor.wait_with_output().expect("monitor output");
+    let awake = !keep_awake.0.is_empty();
+    drop(keep_awake);
     let _ = Command::new("kill")
         .args(["-TERM", &bridge_pid.to_string()])
         .status();
@@ -163,7 +204,10 @@ fn main() {
         .and_then(|l| serde_json::from_str(l).ok())
         .expect("monitor summary");
     let ticks_per_s = 100.0; // USER_HZ
-    println!("bridge hop over veth (iceoryx2 take -> zenoh put -> remote receive), {seconds} s at 100 Hz state + 10 Hz plan:");
+    println!(
+        "bridge hop over veth (iceoryx2 take -> zenoh put -> remote receive), {seconds} s at 100 Hz state + 10 Hz plan{}:",
+        if awake { ", CPUs kept awake" } else { "" }
+    );
     for key in ["state", "plan"] {
         let k = &summary["summary"]["keys"][key];
         println!(
