@@ -45,8 +45,9 @@ pub struct SqpSettings {
     /// the peak than this (degrees).
     pub objective_tolerance: f64,
     /// A feasible point is converged when its peak fell by less than
-    /// `plateau_tolerance_deg` over the last `plateau_iterations` iterations,
-    /// each with a violation of at most `plateau_feasibility_tolerance`
+    /// `plateau_tolerance_deg` over the last `plateau_iterations` iterations
+    /// and the QP predicts less than that too, each iteration with a
+    /// violation of at most `plateau_feasibility_tolerance`
     /// (looser than `feasibility_tolerance`: a crawl along a curved active
     /// row keeps a violation of a few 1e-7, still far inside the verifier's
     /// tolerances).
@@ -411,9 +412,12 @@ impl Sqp {
             } else {
                 recent.clear();
             }
+            // The model must agree that little is left: a trust region cut
+            // small far from the optimum also crawls, but predicts more.
             let crawling = window > 0
                 && recent.len() == window
-                && recent[0] - s <= self.settings.plateau_tolerance_deg;
+                && recent[0] - s <= self.settings.plateau_tolerance_deg
+                && predicted <= self.settings.plateau_tolerance_deg;
             if crawling
                 || (violation <= self.settings.feasibility_tolerance
                     && (no_step || predicted <= self.settings.objective_tolerance))
