@@ -12,6 +12,8 @@
 //! few thousand rows of which only the variables' number are ever active.
 //! Buffers live in [`QpWorkspace`]; a solve allocates nothing.
 
+use super::screen::RowScreen;
+
 /// Why a QP has no solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum QpError {
@@ -72,7 +74,7 @@ pub struct Rows<'a> {
 }
 
 impl Rows<'_> {
-    fn row(&self, i: usize, n: usize) -> &[f64] {
+    pub(super) fn row(&self, i: usize, n: usize) -> &[f64] {
         &self.a[i * n..(i + 1) * n]
     }
 }
@@ -197,89 +199,6 @@ pub fn solve(
     }
 }
 
-/// Finds the most violated row without evaluating every row at every
-/// active-set change. Each row keeps the slack it had when last evaluated and
-/// the distance `x` has travelled since (an upper bound on `|x - x_then|_2`
-/// by the triangle inequality); a row whose slack cannot have fallen below
-/// the tolerance, `slack_then - |a_i|_2 * travelled >= -tol`, is skipped.
-/// Most of the ~2000 rows are far from active, so most changes evaluate a
-/// few hundred rows instead of all of them; the chosen row is the same.
-#[derive(Debug, Clone)]
-struct RowScreen {
-    slack: Vec<f64>,
-    /// `|a_i|_2`.
-    norm: Vec<f64>,
-    /// The odometer reading when row `i` was last evaluated.
-    evaluated_at: Vec<f64>,
-    odometer: f64,
-    active: Vec<bool>,
-}
-
-impl RowScreen {
-    fn new(m: usize) -> Self {
-        Self {
-            slack: vec![0.0; m],
-            norm: vec![0.0; m],
-            evaluated_at: vec![0.0; m],
-            odometer: 0.0,
-            active: vec![false; m],
-        }
-    }
-
-    /// Evaluates every row at `x`.
-    fn reset(&mut self, rows: &Rows<'_>, n: usize, x: &[f64]) {
-        self.odometer = 0.0;
-        for i in 0..rows.b.len() {
-            let a = rows.row(i, n);
-            self.slack[i] = dot(a, x) + rows.b[i];
-            self.norm[i] = dot(a, a).sqrt();
-            self.evaluated_at[i] = 0.0;
-        }
-    }
-
-    /// `x` moved by `distance` in the 2-norm.
-    fn moved(&mut self, distance: f64) {
-        self.odometer += distance;
-    }
-
-    /// The most violated inactive row and its slack, if one is violated by
-    /// more than `tolerance`.
-    fn most_violated(
-        &mut self,
-        rows: &Rows<'_>,
-        n: usize,
-        x: &[f64],
-        tolerance: f64,
-        active: &[usize],
-    ) -> Option<(usize, f64)> {
-        // Flags set for this scan only, so the active set has one owner.
-        for &i in active {
-            self.active[i] = true;
-        }
-        // Rounding in the bound, far below any tolerance in use.
-        let threshold = -tolerance + 1e-12;
-        let mut worst: Option<(usize, f64)> = None;
-        for i in 0..rows.b.len() {
-            if self.active[i]
-                || self.slack[i] - self.norm[i] * (self.odometer - self.evaluated_at[i])
-                    >= threshold
-            {
-                continue;
-            }
-            let slack = dot(rows.row(i, n), x) + rows.b[i];
-            self.slack[i] = slack;
-            self.evaluated_at[i] = self.odometer;
-            if slack < -tolerance && worst.is_none_or(|(_, w)| slack < w) {
-                worst = Some((i, slack));
-            }
-        }
-        for &i in active {
-            self.active[i] = false;
-        }
-        worst
-    }
-}
-
 /// Makes the hinted rows active (skipping dependent ones) and moves `x` to
 /// the minimum on them; drops the most negative multiplier until all are
 /// nonnegative, so that the dual method can go on from there.
@@ -400,7 +319,7 @@ fn mat_t_vec(m: &[f64], v: &[f64], out: &mut [f64], n: usize) {
 }
 
 /// In four lanes, so that the compiler can vectorise it.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut lanes = [0.0; 4];
     let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
     let tail: f64 = a4

@@ -1,0 +1,104 @@
+//! The SQP's settings (plain data), its end status and what a solve did.
+
+use super::qp::QpError;
+
+/// SQP settings, plain data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SqpSettings {
+    pub max_iterations: usize,
+    /// The quasi-Newton matrix's start, times the identity (per (rad/s)^2).
+    pub initial_hessian: f64,
+    /// Fixed curvature on the peak step (the Lagrangian is linear in `s`).
+    pub peak_curvature: f64,
+    /// Curvature on the elastic variable, keeping the QP strictly convex.
+    pub elastic_curvature: f64,
+    pub initial_penalty: f64,
+    pub max_penalty: f64,
+    /// Largest row violation at a converged point (degrees, metres, radians).
+    pub feasibility_tolerance: f64,
+    /// Largest step component at a converged point.
+    pub step_tolerance: f64,
+    /// A feasible point is converged when the QP predicts less decrease of
+    /// the peak than this (degrees).
+    pub objective_tolerance: f64,
+    /// A feasible point is converged when its peak fell by less than
+    /// `plateau_tolerance_deg` over the last `plateau_iterations` iterations
+    /// and the QP predicts less than that too, each iteration with a
+    /// violation of at most `plateau_feasibility_tolerance`
+    /// (looser than `feasibility_tolerance`: a crawl along a curved active
+    /// row keeps a violation of a few 1e-7, still far inside the verifier's
+    /// tolerances).
+    pub plateau_iterations: usize,
+    pub plateau_tolerance_deg: f64,
+    pub plateau_feasibility_tolerance: f64,
+    pub max_qp_changes: usize,
+    /// Iterations without a 0.1% fall of the violation, while the QP cannot
+    /// remove it, before the problem is called locally infeasible.
+    pub max_stalled_iterations: usize,
+    /// The trust region on the control step (an l-infinity box), rad/s.
+    pub initial_trust_radius: f64,
+    pub max_trust_radius: f64,
+    pub min_trust_radius: f64,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 200,
+            initial_hessian: 1e-2,
+            peak_curvature: 1e-4,
+            elastic_curvature: 1e-6,
+            initial_penalty: 100.0,
+            max_penalty: 1e6,
+            feasibility_tolerance: 1e-7,
+            step_tolerance: 1e-7,
+            objective_tolerance: 1e-6,
+            plateau_iterations: 8,
+            plateau_tolerance_deg: 1e-4,
+            plateau_feasibility_tolerance: 1e-6,
+            max_qp_changes: 2000,
+            max_stalled_iterations: 15,
+            initial_trust_radius: 1.0,
+            max_trust_radius: 2.0,
+            min_trust_radius: 1e-10,
+        }
+    }
+}
+
+/// How an SQP solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SqpStatus {
+    Converged,
+    /// The QP cannot remove the violation, at the largest penalty or while
+    /// the violation has stopped falling (`max_stalled_iterations`).
+    LocallyInfeasible,
+    IterationLimit,
+    DeadlineExceeded,
+    /// The trust region shrank below its bound without an acceptable step.
+    TrustRegionCollapsed,
+    Qp(QpError),
+    /// The simulation left the finite numbers at the start point.
+    EvaluationFailed,
+}
+
+/// What a solve did.
+#[derive(Debug, Clone, Copy)]
+pub struct SqpInfo {
+    pub status: SqpStatus,
+    pub iterations: usize,
+    /// Active-set changes over all QPs.
+    pub qp_changes: usize,
+    /// Steps the trust-region test rejected.
+    pub rejected_steps: usize,
+    /// Quasi-Newton matrices restarted after losing positive definiteness.
+    pub hessian_resets: usize,
+    /// Second-order corrections accepted.
+    pub corrections: usize,
+    pub penalty: f64,
+    /// The trust region's radius on the control step at the end, rad/s.
+    pub trust_radius: f64,
+    /// Largest violation of a relaxed row at the end.
+    pub violation: f64,
+    /// The peak variable `s` at the end, degrees.
+    pub peak_deg: f64,
+}

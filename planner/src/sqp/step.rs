@@ -1,0 +1,249 @@
+//! One SQP iteration's parts: the penalised QP, the trial point and its
+//! second-order correction, the plateau watch, and accepting a step.
+
+use super::qp::{self, QpError};
+use super::{Sqp, SqpInfo};
+use crate::ocp::eval::{self, ProblemData};
+
+impl Sqp {
+    /// Once feasible, a penalty raised to get there comes down to what the
+    /// last QP's multipliers need: a needlessly large one makes every step a
+    /// feasibility step and stalls the peak.
+    pub(super) fn lower_penalty(&mut self) {
+        if self.penalty <= self.settings.initial_penalty {
+            return;
+        }
+        let relaxed = self.rows.relaxed.len();
+        let needed: f64 = self
+            .qp
+            .active
+            .iter()
+            .zip(&self.qp.multipliers)
+            .filter(|&(&row, _)| row < relaxed)
+            .map(|(_, &m)| m)
+            .sum();
+        self.penalty = self
+            .penalty
+            .min((10.0 * needed).max(self.settings.initial_penalty));
+    }
+
+    /// Solves the QP at the filled rows, raising the penalty while a larger
+    /// one buys feasibility; the elastic variable at the solution.
+    pub(super) fn penalised_qp(&mut self, info: &mut SqpInfo) -> Result<f64, QpError> {
+        let nc = self.layout.controls;
+        let mut raised_from: Option<(f64, f64)> = None;
+        let mut reverted = false;
+        loop {
+            let mut solved = self.solve_qp();
+            if solved == Err(QpError::NotPositiveDefinite) {
+                // Rounding broke the quasi-Newton matrix: start it afresh.
+                self.bfgs.reset(self.settings.initial_hessian);
+                info.hessian_resets += 1;
+                solved = self.solve_qp();
+            }
+            solved?;
+            info.qp_changes += self.qp.changes;
+            let elastic = self.step[nc + 1];
+            if let Some((smaller_penalty, smaller_elastic)) = raised_from {
+                if elastic > 0.9 * smaller_elastic {
+                    // The larger penalty bought no feasibility (bounds or an
+                    // inconsistent linearisation): keep the smaller one.
+                    self.penalty = smaller_penalty;
+                    raised_from = None;
+                    reverted = true;
+                    continue;
+                }
+            }
+            let on_trust_boundary = self.step[..nc]
+                .iter()
+                .any(|d| d.abs() >= 0.99 * self.trust_radius);
+            // A step held by the trust region may not reach feasibility:
+            // that is no reason for a larger penalty.
+            if elastic <= self.settings.feasibility_tolerance
+                || on_trust_boundary
+                || reverted
+                || self.penalty >= self.settings.max_penalty
+            {
+                return Ok(elastic);
+            }
+            raised_from = Some((self.penalty, elastic));
+            self.penalty = (self.penalty * 10.0).min(self.settings.max_penalty);
+        }
+    }
+
+    /// Records the iterate's peak and says whether the solve crawls along a
+    /// plateau: feasible, the peak fell by less than the tolerance over the
+    /// last iterations, and the model agrees that little is left (a trust
+    /// region cut small far from the optimum also crawls, but predicts
+    /// more). The verifier still judges the point.
+    pub(super) fn crawling(&mut self, s: f64, violation: f64, predicted: f64) -> bool {
+        let window = self.settings.plateau_iterations;
+        let recent = &mut self.recent_peaks;
+        if violation <= self.settings.plateau_feasibility_tolerance {
+            if window > 0 && recent.len() == window {
+                recent.remove(0);
+            }
+            recent.push(s);
+        } else {
+            recent.clear();
+        }
+        window > 0
+            && recent.len() == window
+            && recent[0] - s <= self.settings.plateau_tolerance_deg
+            && predicted <= self.settings.plateau_tolerance_deg
+    }
+
+    /// Moves `u` to the accepted trial point, evaluates it with derivatives
+    /// and updates the quasi-Newton matrix with the last QP's multipliers.
+    /// False if the point cannot be evaluated.
+    pub(super) fn accept_trial(&mut self, data: &ProblemData, u: &mut [f64]) -> bool {
+        let nc = self.layout.controls;
+        for c in 0..nc {
+            self.curvature_step[c] = self.trial[c] - u[c];
+        }
+        u.copy_from_slice(&self.trial);
+        std::mem::swap(&mut self.jacobian, &mut self.previous_jacobian);
+        if !self.evaluate(data, u, true) {
+            return false;
+        }
+        self.gradient_change.fill(0.0);
+        for (&row, &multiplier) in self.qp.active.iter().zip(&self.qp.multipliers) {
+            self.rows.add_control_gradient(
+                row,
+                -multiplier,
+                &self.jacobian,
+                &mut self.gradient_change,
+            );
+            self.rows.add_control_gradient(
+                row,
+                multiplier,
+                &self.previous_jacobian,
+                &mut self.gradient_change,
+            );
+        }
+        self.bfgs
+            .update(&self.curvature_step, &mut self.gradient_change);
+        true
+    }
+
+    /// Evaluates the controls `u + du` of `self.step` into `self.trial`,
+    /// `self.trial_g`; the merit-best peak there and its violation, if finite.
+    pub(super) fn try_step(
+        &mut self,
+        data: &ProblemData,
+        u: &[f64],
+        peak_bounds: (f64, f64),
+    ) -> Option<(f64, f64)> {
+        let nc = self.layout.controls;
+        for c in 0..nc {
+            self.trial[c] = u[c] + self.step[c];
+        }
+        if !eval::constraints(
+            &self.layout,
+            data,
+            &mut self.eval,
+            &self.trial,
+            &mut self.trial_g,
+        ) {
+            return None;
+        }
+        // The QP's `s + ds` is only a linear prediction of the new peak;
+        // taking the merit-best `s` at the new controls keeps the model's
+        // violation term honest. Without it, violations of 1e-7 deg in the
+        // slip rows made every predicted decrease mostly infeasibility that
+        // no step removed: the trust region stalled and warm solves crawled
+        // along the plateau for 30 iterations.
+        let trial_s = self
+            .rows
+            .best_peak(&self.trial_g)
+            .clamp(peak_bounds.0, peak_bounds.1);
+        Some((trial_s, self.rows.violation(&self.trial_g, trial_s)))
+    }
+
+    /// Re-solves the QP with each relaxed row's value taken at the rejected
+    /// full step `(self.trial, self.trial_g)`, less its linear change there,
+    /// and tries the corrected step. On success the trial point is the
+    /// corrected one; otherwise the step and rows are restored.
+    pub(super) fn second_order_correction(
+        &mut self,
+        data: &ProblemData,
+        u: &[f64],
+        s: f64,
+        merit_to_beat: f64,
+        peak_bounds: (f64, f64),
+    ) -> Option<(f64, f64)> {
+        let nc = self.layout.controls;
+        let n = nc + 2;
+        self.saved_step.copy_from_slice(&self.step);
+        let full_s = s + self.step[nc];
+        for (i, row) in self.rows.relaxed.iter().enumerate() {
+            let a = &self.rows.a[i * n..(i + 1) * n];
+            let linear: f64 = a[..=nc].iter().zip(&self.step).map(|(a, d)| a * d).sum();
+            self.rows.b[i] = row.value(&self.trial_g, full_s) - linear;
+        }
+        let result = self
+            .solve_qp()
+            .ok()
+            .and_then(|()| self.try_step(data, u, peak_bounds))
+            .filter(|&(trial_s, trial_violation)| {
+                trial_s + self.penalty * trial_violation <= merit_to_beat
+            });
+        if result.is_none() {
+            self.step.copy_from_slice(&self.saved_step);
+            for (i, row) in self.rows.relaxed.iter().enumerate() {
+                self.rows.b[i] = row.value(&self.g, s);
+            }
+        }
+        result
+    }
+
+    /// The QP at the filled rows, into `self.step`.
+    fn solve_qp(&mut self) -> Result<(), QpError> {
+        let nc = self.layout.controls;
+        let n = nc + 2;
+        self.qp_hessian.fill(0.0);
+        for i in 0..nc {
+            self.qp_hessian[i * n..i * n + nc]
+                .copy_from_slice(&self.bfgs.matrix[i * nc..(i + 1) * nc]);
+        }
+        self.qp_hessian[nc * n + nc] = self.settings.peak_curvature;
+        self.qp_hessian[(nc + 1) * n + nc + 1] = self.settings.elastic_curvature;
+        self.qp_gradient.fill(0.0);
+        self.qp_gradient[nc] = 1.0;
+        self.qp_gradient[nc + 1] = self.penalty;
+        let rows = qp::Rows {
+            a: &self.rows.a,
+            b: &self.rows.b,
+        };
+        qp::solve(
+            &mut self.qp,
+            &mut self.qp_hessian,
+            &self.qp_gradient,
+            &rows,
+            &self.active_hint,
+            1e-12,
+            self.settings.max_qp_changes,
+            &mut self.step,
+        )
+        .map(|_| {
+            self.active_hint.clear();
+            self.active_hint.extend_from_slice(&self.qp.active);
+        })
+    }
+
+    /// Values (and, with `derivatives`, the dense Jacobian) at `u`.
+    pub(super) fn evaluate(&mut self, data: &ProblemData, u: &[f64], derivatives: bool) -> bool {
+        if !eval::constraints(&self.layout, data, &mut self.eval, u, &mut self.g) {
+            return false;
+        }
+        if derivatives {
+            if !eval::jacobian(&self.layout, data, &mut self.eval, u, &mut self.sparse) {
+                return false;
+            }
+            for (&index, &value) in self.dense_index.iter().zip(&self.sparse) {
+                self.jacobian[index] = value;
+            }
+        }
+        true
+    }
+}
