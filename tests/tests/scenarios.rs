@@ -2,7 +2,7 @@
 //! the independent verifier (re-simulation, exact max of every constraint).
 
 use cis_core::road::{generate, LaneChangeSide, RoadSpec, Scenario};
-use cis_planner::{Plan, PlanError, Planner, PlannerOptions, SolveStatus};
+use cis_planner::{Plan, PlanError, Planner, PlannerOptions, SolveStatus, SolvedBy};
 
 fn scenario(spec: RoadSpec) -> Scenario {
     generate(&spec, &PlannerOptions::default().params).unwrap()
@@ -191,6 +191,8 @@ fn five_initial_guesses_reach_the_same_peak() {
                 .solve_from_guess(&scenario.initial_state, &scenario.tube, guess)
                 .unwrap();
             assert_verified(&plan);
+            // The default solver gets there by itself, with no IPOPT fallback.
+            assert_eq!(plan.info.solved_by, SolvedBy::Sqp);
             eprintln!(
                 "guess: peak {:.4} deg, {} in {} iterations",
                 plan.peak_slip_deg, plan.info.solved_by, plan.info.iterations

@@ -214,10 +214,12 @@ impl Sqp {
             }
             self.rows
                 .fill_bounds(u, s, &self.rate_max, self.trust_radius, peak_bounds);
-            if violation <= self.settings.feasibility_tolerance {
-                self.lower_penalty();
-            }
-            let elastic = match self.penalised_qp(&mut info) {
+            let lowered_from = if violation <= self.settings.feasibility_tolerance {
+                self.lower_penalty()
+            } else {
+                None
+            };
+            let elastic = match self.penalised_qp(&mut info, lowered_from) {
                 Ok(elastic) => elastic,
                 Err(error) => {
                     info.status = SqpStatus::Qp(error);

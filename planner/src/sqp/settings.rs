@@ -44,7 +44,8 @@ pub struct SqpSettings {
 impl Default for SqpSettings {
     fn default() -> Self {
         Self {
-            max_iterations: 200,
+            // A spinning-car start converges in 290; a deadline cuts sooner.
+            max_iterations: 400,
             initial_hessian: 1e-2,
             peak_curvature: 1e-4,
             elastic_curvature: 1e-6,

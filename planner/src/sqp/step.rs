@@ -8,10 +8,12 @@ use crate::ocp::eval::{self, ProblemData};
 impl Sqp {
     /// Once feasible, a penalty raised to get there comes down to what the
     /// last QP's multipliers need: a needlessly large one makes every step a
-    /// feasibility step and stalls the peak.
-    pub(super) fn lower_penalty(&mut self) {
+    /// feasibility step and stalls the peak. Returns the penalty before a
+    /// tentative further cut, which [`Self::penalised_qp`] undoes if the QP
+    /// then leaves feasibility.
+    pub(super) fn lower_penalty(&mut self) -> Option<f64> {
         if self.penalty <= self.settings.initial_penalty {
-            return;
+            return None;
         }
         let relaxed = self.rows.relaxed.len();
         let needed: f64 = self
@@ -25,11 +27,27 @@ impl Sqp {
         self.penalty = self
             .penalty
             .min((10.0 * needed).max(self.settings.initial_penalty));
+        // Rows held up by the trust region's box can carry large multipliers
+        // that the exact penalty does not need (from a spinning-car start the
+        // penalty stayed at its 1e6 cap, every step a feasibility step, and
+        // the peak crawled at 6.9 deg for 2000 iterations). So also try a
+        // tenth, kept while the QP stays feasible with it.
+        if self.penalty > self.settings.initial_penalty {
+            let higher = self.penalty;
+            self.penalty = (0.1 * higher).max(self.settings.initial_penalty);
+            return Some(higher);
+        }
+        None
     }
 
     /// Solves the QP at the filled rows, raising the penalty while a larger
-    /// one buys feasibility; the elastic variable at the solution.
-    pub(super) fn penalised_qp(&mut self, info: &mut SqpInfo) -> Result<f64, QpError> {
+    /// one buys feasibility, and undoing a tentative cut (`lowered_from`)
+    /// that loses it; the elastic variable at the solution.
+    pub(super) fn penalised_qp(
+        &mut self,
+        info: &mut SqpInfo,
+        mut lowered_from: Option<f64>,
+    ) -> Result<f64, QpError> {
         let nc = self.layout.controls;
         let mut raised_from: Option<(f64, f64)> = None;
         let mut reverted = false;
@@ -44,6 +62,13 @@ impl Sqp {
             solved?;
             info.qp_changes += self.qp.changes;
             let elastic = self.step[nc + 1];
+            if let Some(higher) = lowered_from.take() {
+                if elastic > self.settings.feasibility_tolerance {
+                    self.penalty = higher;
+                    reverted = true;
+                    continue;
+                }
+            }
             if let Some((smaller_penalty, smaller_elastic)) = raised_from {
                 if elastic > 0.9 * smaller_elastic {
                     // The larger penalty bought no feasibility (bounds or an
