@@ -23,6 +23,8 @@ pub enum QpError {
     Infeasible,
     #[error("the QP's active constraints became linearly dependent")]
     Degenerate,
+    #[error("the QP's rows or iterate are not finite")]
+    NotFinite,
     #[error("the QP took more than {0} active-set changes")]
     IterationLimit(usize),
 }
@@ -114,12 +116,12 @@ pub fn solve(
         start_from_hint(ws, gradient, rows, hint, &mut r_norm, x);
     }
     let mut objective = objective_value(hessian, gradient, x, n, &mut ws.d);
-    ws.screen.reset(rows, n, x);
+    ws.screen.reset(rows, n, x)?;
 
     loop {
         let Some((entering, worst)) =
             ws.screen
-                .most_violated(rows, n, x, feasibility_tolerance, &ws.active)
+                .most_violated(rows, n, x, feasibility_tolerance, &ws.active)?
         else {
             return Ok(objective);
         };
@@ -320,6 +322,7 @@ fn mat_t_vec(m: &[f64], v: &[f64], out: &mut [f64], n: usize) {
 
 /// In four lanes, so that the compiler can vectorise it.
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
     let mut lanes = [0.0; 4];
     let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
     let tail: f64 = a4
@@ -528,6 +531,29 @@ mod tests {
                 assert_eq!(ws.changes, 0);
             }
         }
+    }
+
+    #[test]
+    fn a_row_that_is_not_finite_is_an_error_not_a_satisfied_row() {
+        let mut ws = QpWorkspace::new(1, 2);
+        let mut hessian = vec![1.0];
+        let mut x = vec![0.0];
+        // x >= 1 and a NaN row: a NaN slack compares as not violated.
+        let rows = Rows {
+            a: &[1.0, f64::NAN],
+            b: &[-1.0, 0.0],
+        };
+        let result = solve(
+            &mut ws,
+            &mut hessian,
+            &[0.0],
+            &rows,
+            &[],
+            1e-12,
+            100,
+            &mut x,
+        );
+        assert_eq!(result, Err(QpError::NotFinite));
     }
 
     #[test]

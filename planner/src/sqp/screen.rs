@@ -1,6 +1,6 @@
 //! The QP's search for the most violated row, screened by a slack bound.
 
-use super::qp::{dot, Rows};
+use super::qp::{dot, QpError, Rows};
 
 /// Finds the most violated row without evaluating every row at every
 /// active-set change. Each row keeps the slack it had when last evaluated and
@@ -31,20 +31,26 @@ impl RowScreen {
         }
     }
 
-    /// Evaluates every row at `x`.
-    pub(super) fn reset(&mut self, rows: &Rows<'_>, n: usize, x: &[f64]) {
+    /// Evaluates every row at `x`; an error if a row or `x` is not finite
+    /// (a NaN slack would never look violated).
+    pub(super) fn reset(&mut self, rows: &Rows<'_>, n: usize, x: &[f64]) -> Result<(), QpError> {
         self.odometer = 0.0;
         for i in 0..rows.b.len() {
             let a = rows.row(i, n);
             self.slack[i] = dot(a, x) + rows.b[i];
             self.norm[i] = dot(a, a).sqrt();
             self.evaluated_at[i] = 0.0;
+            if !(self.slack[i].is_finite() && self.norm[i].is_finite()) {
+                return Err(QpError::NotFinite);
+            }
         }
+        Ok(())
     }
 
     /// `x` moved by `distance` in the 2-norm.
     pub(super) fn moved(&mut self, distance: f64) {
-        self.odometer += distance;
+        // A step length that rounds below zero still moved x.
+        self.odometer += distance.abs();
     }
 
     /// The most violated inactive row and its slack, if one is violated by
@@ -56,22 +62,27 @@ impl RowScreen {
         x: &[f64],
         tolerance: f64,
         active: &[usize],
-    ) -> Option<(usize, f64)> {
+    ) -> Result<Option<(usize, f64)>, QpError> {
         // Flags set for this scan only, so the active set has one owner.
         for &i in active {
             self.active[i] = true;
         }
-        // Rounding in the bound, far below any tolerance in use.
-        let threshold = -tolerance + 1e-12;
+        // The rounding of a slack (both the stored one and a new one), so
+        // that the bound never skips a row an exact scan would pick.
+        let x_norm = dot(x, x).sqrt();
+        let rounding = 2.0 * (n as f64 + 2.0) * f64::EPSILON;
         let mut worst: Option<(usize, f64)> = None;
+        let mut finite = x_norm.is_finite();
         for i in 0..rows.b.len() {
+            let margin = 1e-12 + rounding * (self.norm[i] * x_norm + rows.b[i].abs());
             if self.active[i]
                 || self.slack[i] - self.norm[i] * (self.odometer - self.evaluated_at[i])
-                    >= threshold
+                    >= margin - tolerance
             {
                 continue;
             }
             let slack = dot(rows.row(i, n), x) + rows.b[i];
+            finite &= slack.is_finite();
             self.slack[i] = slack;
             self.evaluated_at[i] = self.odometer;
             if slack < -tolerance && worst.is_none_or(|(_, w)| slack < w) {
@@ -81,7 +92,11 @@ impl RowScreen {
         for &i in active {
             self.active[i] = false;
         }
-        worst
+        if finite {
+            Ok(worst)
+        } else {
+            Err(QpError::NotFinite)
+        }
     }
 }
 
@@ -106,7 +121,7 @@ mod tests {
         let rows = Rows { a: &a, b: &b };
         let mut x = vec![0.0; n];
         let mut screen = RowScreen::new(m);
-        screen.reset(&rows, n, &x);
+        screen.reset(&rows, n, &x).expect("finite");
         let active = [3usize, 17];
         let mut found = 0;
         for _ in 0..300 {
@@ -120,7 +135,9 @@ mod tests {
                 .map(|i| (i, dot(rows.row(i, n), &x) + b[i]))
                 .filter(|&(_, slack)| slack < -1e-9)
                 .min_by(|p, q| p.1.total_cmp(&q.1));
-            let screened = screen.most_violated(&rows, n, &x, 1e-9, &active);
+            let screened = screen
+                .most_violated(&rows, n, &x, 1e-9, &active)
+                .expect("finite");
             assert_eq!(screened.map(|w| w.0), full.map(|w| w.0), "at x = {x:?}");
             found += usize::from(full.is_some());
         }

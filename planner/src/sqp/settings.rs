@@ -14,7 +14,8 @@ pub struct SqpSettings {
     pub elastic_curvature: f64,
     pub initial_penalty: f64,
     pub max_penalty: f64,
-    /// Largest row violation at a converged point (degrees, metres, radians).
+    /// Largest row violation at a converged point (degrees, metres, radians),
+    /// except at a plateau stop (`plateau_feasibility_tolerance`).
     pub feasibility_tolerance: f64,
     /// Largest step component at a converged point.
     pub step_tolerance: f64,

@@ -59,13 +59,20 @@ impl Sqp {
                 info.hessian_resets += 1;
                 solved = self.solve_qp();
             }
-            solved?;
+            if let Err(error) = solved {
+                // Leave no tentative cut behind for the next solve.
+                if let Some(higher) = lowered_from {
+                    self.penalty = higher;
+                }
+                return Err(error);
+            }
             info.qp_changes += self.qp.changes;
             let elastic = self.step[nc + 1];
             if let Some(higher) = lowered_from.take() {
                 if elastic > self.settings.feasibility_tolerance {
+                    // Back to the penalty that held feasibility; it may still
+                    // be raised below, as without the cut.
                     self.penalty = higher;
-                    reverted = true;
                     continue;
                 }
             }
@@ -103,16 +110,19 @@ impl Sqp {
     /// more). The verifier still judges the point.
     pub(super) fn crawling(&mut self, s: f64, violation: f64, predicted: f64) -> bool {
         let window = self.settings.plateau_iterations;
+        if window == 0 {
+            return false;
+        }
         let recent = &mut self.recent_peaks;
         if violation <= self.settings.plateau_feasibility_tolerance {
-            if window > 0 && recent.len() == window {
+            if recent.len() == window {
                 recent.remove(0);
             }
             recent.push(s);
         } else {
             recent.clear();
         }
-        window > 0
+        recent.len() == window
             && recent.len() == window
             && recent[0] - s <= self.settings.plateau_tolerance_deg
             && predicted <= self.settings.plateau_tolerance_deg
