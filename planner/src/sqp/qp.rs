@@ -119,9 +119,13 @@ pub fn solve(
     ws.screen.reset(rows, n, x)?;
 
     loop {
+        // A NaN slack would never look violated.
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(QpError::NotFinite);
+        }
         let Some((entering, worst)) =
             ws.screen
-                .most_violated(rows, n, x, feasibility_tolerance, &ws.active)?
+                .most_violated(rows, n, x, feasibility_tolerance, &ws.active)
         else {
             return Ok(objective);
         };

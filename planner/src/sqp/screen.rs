@@ -8,7 +8,8 @@ use super::qp::{dot, QpError, Rows};
 /// by the triangle inequality); a row whose slack cannot have fallen below
 /// the tolerance, `slack_then - |a_i|_2 * travelled >= -tol`, is skipped.
 /// Most of the ~2000 rows are far from active, so most changes evaluate a
-/// few hundred rows instead of all of them; the chosen row is the same.
+/// few hundred rows instead of all of them; the chosen row is the one a full
+/// scan picks, up to the slacks' rounding.
 #[derive(Debug, Clone)]
 pub(super) struct RowScreen {
     slack: Vec<f64>,
@@ -35,16 +36,21 @@ impl RowScreen {
     /// (a NaN slack would never look violated).
     pub(super) fn reset(&mut self, rows: &Rows<'_>, n: usize, x: &[f64]) -> Result<(), QpError> {
         self.odometer = 0.0;
+        // One sum for the check, not a branch per row: a NaN or an infinity
+        // anywhere makes it non-finite.
+        let mut total = 0.0;
         for i in 0..rows.b.len() {
             let a = rows.row(i, n);
             self.slack[i] = dot(a, x) + rows.b[i];
             self.norm[i] = dot(a, a).sqrt();
             self.evaluated_at[i] = 0.0;
-            if !(self.slack[i].is_finite() && self.norm[i].is_finite()) {
-                return Err(QpError::NotFinite);
-            }
+            total += self.slack[i] + self.norm[i];
         }
-        Ok(())
+        if total.is_finite() {
+            Ok(())
+        } else {
+            Err(QpError::NotFinite)
+        }
     }
 
     /// `x` moved by `distance` in the 2-norm.
@@ -54,7 +60,8 @@ impl RowScreen {
     }
 
     /// The most violated inactive row and its slack, if one is violated by
-    /// more than `tolerance`.
+    /// more than `tolerance`. The rows were finite at [`Self::reset`], so the
+    /// slacks are while `x` is: the caller checks `x`.
     pub(super) fn most_violated(
         &mut self,
         rows: &Rows<'_>,
@@ -62,27 +69,26 @@ impl RowScreen {
         x: &[f64],
         tolerance: f64,
         active: &[usize],
-    ) -> Result<Option<(usize, f64)>, QpError> {
+    ) -> Option<(usize, f64)> {
         // Flags set for this scan only, so the active set has one owner.
         for &i in active {
             self.active[i] = true;
         }
-        // The rounding of a slack (both the stored one and a new one), so
-        // that the bound never skips a row an exact scan would pick.
-        let x_norm = dot(x, x).sqrt();
-        let rounding = 2.0 * (n as f64 + 2.0) * f64::EPSILON;
+        // The bound is exact but for the slacks' own rounding (about 1e-13
+        // here): a row violated by less than that beyond `tolerance` may be
+        // skipped, as a full scan's rounding may miss it too. The SQP's rows
+        // are judged at 1e-7, so this margin only keeps ties stable; a
+        // relative margin per row cost 7% of a solve.
+        let threshold = 1e-12 - tolerance;
         let mut worst: Option<(usize, f64)> = None;
-        let mut finite = x_norm.is_finite();
         for i in 0..rows.b.len() {
-            let margin = 1e-12 + rounding * (self.norm[i] * x_norm + rows.b[i].abs());
             if self.active[i]
                 || self.slack[i] - self.norm[i] * (self.odometer - self.evaluated_at[i])
-                    >= margin - tolerance
+                    >= threshold
             {
                 continue;
             }
             let slack = dot(rows.row(i, n), x) + rows.b[i];
-            finite &= slack.is_finite();
             self.slack[i] = slack;
             self.evaluated_at[i] = self.odometer;
             if slack < -tolerance && worst.is_none_or(|(_, w)| slack < w) {
@@ -92,11 +98,7 @@ impl RowScreen {
         for &i in active {
             self.active[i] = false;
         }
-        if finite {
-            Ok(worst)
-        } else {
-            Err(QpError::NotFinite)
-        }
+        worst
     }
 }
 
@@ -135,9 +137,7 @@ mod tests {
                 .map(|i| (i, dot(rows.row(i, n), &x) + b[i]))
                 .filter(|&(_, slack)| slack < -1e-9)
                 .min_by(|p, q| p.1.total_cmp(&q.1));
-            let screened = screen
-                .most_violated(&rows, n, &x, 1e-9, &active)
-                .expect("finite");
+            let screened = screen.most_violated(&rows, n, &x, 1e-9, &active);
             assert_eq!(screened.map(|w| w.0), full.map(|w| w.0), "at x = {x:?}");
             found += usize::from(full.is_some());
         }
