@@ -9,6 +9,7 @@
 
 pub mod attachment;
 pub mod config;
+pub mod cycles;
 pub mod record;
 
 use cis_core::wire::WIRE_VERSION;

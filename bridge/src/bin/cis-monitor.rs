@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use cis_bridge::cycles::{Cycle, CyclePairing};
 use cis_bridge::{attachment, check_vehicle_id, TOPICS};
 use cis_core::wire::{self, AuditRecord, PlanMsg, StateMsg};
 use clap::Parser;
@@ -135,7 +136,8 @@ fn run(args: &Args) -> Result<(), String> {
         .map(|t| (t.to_string(), KeyStats::default()))
         .collect();
     let mut latest_state: Option<StateMsg> = None;
-    let mut latest_plan: Option<PlanMsg> = None;
+    // The audit's context: the latest state then, and the audit's hop.
+    let mut pairing = CyclePairing::<AuditRecord, (Option<StateMsg>, u64)>::default();
     let mut cycles = 0u64;
     let mut last_sample = None::<Instant>;
     let started = Instant::now();
@@ -192,18 +194,18 @@ fn run(args: &Args) -> Result<(), String> {
             "state" => wire::decode::<StateMsg>(&bytes).map(|m| latest_state = Some(m)),
             "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
                 to_record = serde_json::to_value(&m).ok();
-                latest_plan = Some(m);
+                if let Some(cycle) = pairing.plan(m.cycle, m.peak_slip_deg) {
+                    cycles += 1;
+                    print_cycle(args, &cycle);
+                }
             }),
             "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
-                cycles += 1;
-                print_cycle(
-                    args,
-                    &audit,
-                    latest_state.as_ref(),
-                    latest_plan.as_ref(),
-                    now_ns.saturating_sub(header.stamp_ns),
-                );
                 to_record = serde_json::to_value(&audit).ok();
+                let context = (latest_state, now_ns.saturating_sub(header.stamp_ns));
+                for cycle in pairing.audit(audit.cycle, audit, context) {
+                    cycles += 1;
+                    print_cycle(args, &cycle);
+                }
             }),
             "tube" => wire::decode::<wire::TubeMsg>(&bytes)
                 .map(|m| to_record = serde_json::to_value(m).ok()),
@@ -221,6 +223,10 @@ fn run(args: &Args) -> Result<(), String> {
             entry.rejected += 1;
             tracing::warn!(%topic, %error, "undecodable sample");
         }
+    }
+    if let Some(cycle) = pairing.finish() {
+        cycles += 1;
+        print_cycle(args, &cycle);
     }
     print_summary(args, &stats, cycles);
     if let Some(recorder) = recorder {
@@ -269,16 +275,10 @@ fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), String> {
         .map_err(|e| format!("zenoh close: {e}"))
 }
 
-fn print_cycle(
-    args: &Args,
-    audit: &AuditRecord,
-    state: Option<&StateMsg>,
-    plan: Option<&PlanMsg>,
-    hop_ns: u64,
-) {
-    let planned_peak = plan
-        .filter(|p| p.cycle == audit.cycle)
-        .map(|p| p.peak_slip_deg);
+fn print_cycle(args: &Args, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>) {
+    let audit = &cycle.audit;
+    let (state, hop_ns) = (cycle.context.0.as_ref(), cycle.context.1);
+    let planned_peak = cycle.planned_peak_slip_deg;
     if args.json {
         let line = json!({
             "cycle": audit.cycle,
