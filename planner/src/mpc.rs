@@ -152,8 +152,8 @@ impl MpcController {
         }
     }
 
-    /// Whether a cold solve fits in one cycle: the SQP's does (about 8 ms on
-    /// the seed, 25 iterations to call a scenario infeasible); IPOPT's
+    /// Whether a cold solve fits in one cycle: the SQP's does (about 6 ms on
+    /// the seed, 13 ms to call the 12 m obstacle infeasible); IPOPT's
     /// (110-130 ms) does not, so the node bridges a cycle for it.
     pub fn cold_solve_fits_a_cycle(&self) -> bool {
         self.planner.options().solver == crate::options::SolverKind::Sqp

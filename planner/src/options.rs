@@ -35,15 +35,15 @@ pub enum ConstraintForm {
     },
 }
 
-/// The NLP solver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// The NLP solver (also the binaries' `--solver` values; the variants'
+/// docs are their help).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverKind {
-    /// IPOPT (interior point, MUMPS): every formulation.
-    Ipopt,
-    /// The dense SQP of [`crate::sqp`] (dual active-set QPs, damped BFGS):
-    /// the epigraph with per-point rows only.
+    /// The dense SQP (dual active-set QPs, damped BFGS): epigraph only, the fast one.
     Sqp,
+    /// IPOPT with MUMPS: every formulation.
+    Ipopt,
 }
 
 /// The seed's aggregation parameter for every KS function.

@@ -291,8 +291,8 @@ impl Loop {
     /// plan to warm-start from, IPOPT's cold solve needs more than one
     /// cycle: command the next cycle at once (the old plan shifted, else the
     /// fallback) and plan the one after, from where that command takes the
-    /// car, with one more cycle of time. The SQP's cold solve fits one cycle. Lockstep answers this cycle: the
-    /// sim waits.
+    /// car, with one more cycle of time. The SQP's cold solve fits one
+    /// cycle. Lockstep answers this cycle: the sim waits.
     fn target(&mut self, state: &StateMsg, tube: &TubeMsg) -> Result<Target, String> {
         if self.lockstep {
             return Ok(Target {

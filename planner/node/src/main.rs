@@ -38,7 +38,7 @@ pub struct Args {
     /// The NLP solver: the dense SQP (a cold solve fits one cycle) or IPOPT
     /// (its cold solve gets a bridge cycle).
     #[arg(long, value_enum, default_value = "sqp")]
-    pub solver: Solver,
+    pub solver: SolverKind,
     /// A state older than this at the start of a cycle is stale: fall back, ms.
     #[arg(long, value_name = "MS", default_value_t = 250.0)]
     pub max_state_age: f64,
@@ -52,12 +52,6 @@ pub struct Args {
     /// restarted process starts a new sequence that subscribers accept).
     #[arg(long)]
     pub publisher_id: Option<u32>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Solver {
-    Sqp,
-    Ipopt,
 }
 
 fn main() -> ExitCode {
@@ -112,10 +106,7 @@ fn run(args: &Args) -> Result<(), String> {
     };
     let options = PlannerOptions {
         four_wheel: args.four_wheel,
-        solver: match args.solver {
-            Solver::Sqp => SolverKind::Sqp,
-            Solver::Ipopt => SolverKind::Ipopt,
-        },
+        solver: args.solver,
         max_solve_time: deadline,
         ..PlannerOptions::default()
     };

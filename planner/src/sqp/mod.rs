@@ -182,7 +182,7 @@ impl Sqp {
             violation: f64::INFINITY,
             peak_deg: f64::NAN,
         };
-        if !self.evaluate(data, u, true) {
+        if !self.evaluate(data, u) {
             return (f64::NAN, info);
         }
         let mut s = s

@@ -537,17 +537,12 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_row_that_is_not_finite_is_an_error_not_a_satisfied_row() {
-        let mut ws = QpWorkspace::new(1, 2);
-        let mut hessian = vec![1.0];
-        let mut x = vec![0.0];
-        // x >= 1 and a NaN row: a NaN slack compares as not violated.
-        let rows = Rows {
-            a: &[1.0, f64::NAN],
-            b: &[-1.0, 0.0],
-        };
-        let result = solve(
+    /// min x^2 / 2 in one variable under the rows `a_i x + b_i >= 0`.
+    fn solve_one_variable(a: &[f64], b: &[f64]) -> Result<f64, QpError> {
+        let mut ws = QpWorkspace::new(1, b.len());
+        let (mut hessian, mut x) = (vec![1.0], vec![0.0]);
+        let rows = Rows { a, b };
+        solve(
             &mut ws,
             &mut hessian,
             &[0.0],
@@ -556,30 +551,20 @@ mod tests {
             1e-12,
             100,
             &mut x,
-        );
+        )
+    }
+
+    #[test]
+    fn a_row_that_is_not_finite_is_an_error_not_a_satisfied_row() {
+        // x >= 1 and a NaN row: a NaN slack compares as not violated.
+        let result = solve_one_variable(&[1.0, f64::NAN], &[-1.0, 0.0]);
         assert_eq!(result, Err(QpError::NotFinite));
     }
 
     #[test]
     fn inconsistent_rows_are_reported() {
-        let mut ws = QpWorkspace::new(1, 2);
-        let mut hessian = vec![1.0];
-        let mut x = vec![0.0];
         // x >= 1 and x <= -1.
-        let rows = Rows {
-            a: &[1.0, -1.0],
-            b: &[-1.0, -1.0],
-        };
-        let result = solve(
-            &mut ws,
-            &mut hessian,
-            &[0.0],
-            &rows,
-            &[],
-            1e-12,
-            100,
-            &mut x,
-        );
+        let result = solve_one_variable(&[1.0, -1.0], &[-1.0, -1.0]);
         assert_eq!(result, Err(QpError::Infeasible));
     }
 }

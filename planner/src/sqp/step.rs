@@ -138,7 +138,7 @@ impl Sqp {
         }
         u.copy_from_slice(&self.trial);
         std::mem::swap(&mut self.jacobian, &mut self.previous_jacobian);
-        if !self.evaluate(data, u, true) {
+        if !self.evaluate(data, u) {
             return false;
         }
         self.gradient_change.fill(0.0);
@@ -187,7 +187,7 @@ impl Sqp {
         // violation term honest. Without it, violations of 1e-7 deg in the
         // slip rows made every predicted decrease mostly infeasibility that
         // no step removed: the trust region stalled and warm solves crawled
-        // along the plateau for 30 iterations.
+        // along the plateau for 35 iterations.
         let trial_s = self
             .rows
             .best_peak(&self.trial_g)
@@ -266,18 +266,15 @@ impl Sqp {
         })
     }
 
-    /// Values (and, with `derivatives`, the dense Jacobian) at `u`.
-    pub(super) fn evaluate(&mut self, data: &ProblemData, u: &[f64], derivatives: bool) -> bool {
-        if !eval::constraints(&self.layout, data, &mut self.eval, u, &mut self.g) {
+    /// Values and the dense Jacobian at `u`.
+    pub(super) fn evaluate(&mut self, data: &ProblemData, u: &[f64]) -> bool {
+        if !eval::constraints(&self.layout, data, &mut self.eval, u, &mut self.g)
+            || !eval::jacobian(&self.layout, data, &mut self.eval, u, &mut self.sparse)
+        {
             return false;
         }
-        if derivatives {
-            if !eval::jacobian(&self.layout, data, &mut self.eval, u, &mut self.sparse) {
-                return false;
-            }
-            for (&index, &value) in self.dense_index.iter().zip(&self.sparse) {
-                self.jacobian[index] = value;
-            }
+        for (&index, &value) in self.dense_index.iter().zip(&self.sparse) {
+            self.jacobian[index] = value;
         }
         true
     }

@@ -32,14 +32,6 @@ pub enum Objective {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Solver {
-    /// The dense SQP (dual active-set QPs, damped BFGS): epigraph only, the fast one.
-    Sqp,
-    /// IPOPT with MUMPS: every formulation.
-    Ipopt,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum CurveTurn {
     /// Clockwise, as in the seed.
     Right,
@@ -79,7 +71,7 @@ pub struct PlanArgs {
     objective: Objective,
     /// The NLP solver [default: sqp for the epigraph, ipopt for ks].
     #[arg(long, value_enum)]
-    solver: Option<Solver>,
+    solver: Option<SolverKind>,
     /// Print the plan as one JSON object on stdout (see README for the fields).
     #[arg(long)]
     json: bool,
@@ -112,8 +104,9 @@ pub fn run(args: &PlanArgs) -> ExitCode {
             Objective::Ks => ObjectiveForm::Ks { rho: SEED_RHO },
         })
         .solver(match (args.solver, args.objective) {
-            (Some(Solver::Sqp), _) | (None, Objective::Epigraph) => SolverKind::Sqp,
-            (Some(Solver::Ipopt), _) | (None, Objective::Ks) => SolverKind::Ipopt,
+            (Some(solver), _) => solver,
+            (None, Objective::Epigraph) => SolverKind::Sqp,
+            (None, Objective::Ks) => SolverKind::Ipopt,
         })
         .max_iterations(match args.objective {
             Objective::Epigraph => 500,
