@@ -9,6 +9,7 @@
 // Index loops mirror the matrix notation of the numerics.
 #![allow(clippy::needless_range_loop)]
 
+pub mod actuator;
 pub mod horizon;
 pub mod lane;
 pub mod model;

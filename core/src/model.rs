@@ -4,7 +4,7 @@
 //! positive arm l_r in the yaw equation. The longitudinal speed is held
 //! constant (u_dot = 0), as in the paper.
 
-use crate::params::VehicleParams;
+use crate::params::{TireParams, VehicleParams};
 use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R, NX, OMEGA, PSI, U, V};
 
 /// Time derivative of the state, eq. (3).
@@ -68,14 +68,14 @@ pub fn derivative_and_jacobian(
 fn axle_forces(params: &VehicleParams, state: &StateVector) -> [AxleForce; 2] {
     [
         axle_force(
-            params,
+            &params.front_tire,
             params.front_normal_force_n(),
             params.front_axle_m,
             state,
             DELTA_F,
         ),
         axle_force(
-            params,
+            &params.rear_tire,
             params.rear_normal_force_n(),
             params.rear_axle_position_m(),
             state,
@@ -146,13 +146,12 @@ struct AxleForce {
 
 /// Eq. (4) for one axle at signed position `axle_position_m`.
 fn axle_force(
-    params: &VehicleParams,
+    tire: &TireParams,
     normal_force_n: f64,
     axle_position_m: f64,
     state: &StateVector,
     steer: usize,
 ) -> AxleForce {
-    let tire = &params.tire;
     let (u, delta) = (state[U], state[steer]);
     let (sin_d, cos_d) = delta.sin_cos();
     let lateral_speed = state[V] + state[OMEGA] * axle_position_m;

@@ -38,7 +38,11 @@ pub struct VehicleParams {
     /// Rear axle load, kg (Table I's 966).
     pub rear_axle_load_kg: f64,
     pub width_m: f64,
-    pub tire: TireParams,
+    /// The front axle's tire curve (both wheels lumped).
+    pub front_tire: TireParams,
+    /// The rear axle's tire curve; the seed uses one curve for both axles,
+    /// a plant may differ per axle (e.g. worn rear tires).
+    pub rear_tire: TireParams,
 }
 
 impl Default for VehicleParams {
@@ -51,7 +55,8 @@ impl Default for VehicleParams {
             front_axle_load_kg: 1016.0,
             rear_axle_load_kg: 966.0,
             width_m: 1.9,
-            tire: TireParams::default(),
+            front_tire: TireParams::default(),
+            rear_tire: TireParams::default(),
         }
     }
 }
@@ -61,6 +66,44 @@ impl VehicleParams {
     /// value eqs. (4) and (12) use. The yaw equation (3) uses the positive arm.
     pub fn rear_axle_position_m(&self) -> f64 {
         -self.rear_axle_m
+    }
+
+    /// Both axles' friction coefficient set to `mu`.
+    pub fn with_friction(mut self, mu: f64) -> Self {
+        self.front_tire.friction_mu = mu;
+        self.rear_tire.friction_mu = mu;
+        self
+    }
+
+    /// The car at another mass with the same CG position: the axle loads
+    /// scale with it (yaw inertia is its own parameter).
+    pub fn with_mass(mut self, mass_kg: f64) -> Self {
+        let scale = mass_kg / self.mass_kg;
+        self.front_axle_load_kg *= scale;
+        self.rear_axle_load_kg *= scale;
+        self.mass_kg = mass_kg;
+        self
+    }
+
+    /// The CG moved forward by `shift_m` (negative: back) at the same
+    /// wheelbase; the axle loads follow the static moment balance.
+    pub fn with_cg_shift(mut self, shift_m: f64) -> Self {
+        let wheelbase = self.front_axle_m + self.rear_axle_m;
+        self.front_axle_m -= shift_m;
+        self.rear_axle_m += shift_m;
+        let total_kg = self.front_axle_load_kg + self.rear_axle_load_kg;
+        self.front_axle_load_kg = total_kg * self.rear_axle_m / wheelbase;
+        self.rear_axle_load_kg = total_kg * self.front_axle_m / wheelbase;
+        self
+    }
+
+    /// The tire curve of axle 0 (front) or 1 (rear).
+    pub fn tire(&self, axle: usize) -> &TireParams {
+        if axle == 0 {
+            &self.front_tire
+        } else {
+            &self.rear_tire
+        }
     }
 
     pub fn front_normal_force_n(&self) -> f64 {

@@ -303,7 +303,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         .map_err(|e| e.to_string())?
         .state_at_origin(args.speed);
     let mut params = model;
-    params.tire.friction_mu = args.mu;
+    params = params.with_friction(args.mu);
     params.mass_kg = args.mass;
     let settings = PlantSettings {
         params,
