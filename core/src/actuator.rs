@@ -60,6 +60,29 @@ impl LagStep {
     }
 }
 
+/// The actuator as a prediction assumes it: the lag and the actual
+/// steering rates when the prediction starts.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ActuatorModel {
+    pub lag_s: f64,
+    pub start_rates: SteeringRates,
+}
+
+impl ActuatorModel {
+    /// The seed's ideal actuator.
+    pub const IDEAL: Self = Self {
+        lag_s: 0.0,
+        start_rates: [0.0, 0.0],
+    };
+
+    /// The actual rates after `duration_s` of a held `command`.
+    pub fn rates_after(&self, command: &SteeringRates, duration_s: f64) -> SteeringRates {
+        LagStep::new(self.lag_s, duration_s)
+            .advance(&self.start_rates, command)
+            .1
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::actuator::{ActuatorModel, LagStep};
 use crate::horizon::Horizon;
 use crate::model::slip_angles_rad;
 use crate::params::{SteeringLimits, VehicleParams};
@@ -165,6 +166,17 @@ pub fn verify(
     initial_state: &StateVector,
     controls: &[SteeringRates],
 ) -> Result<Verdict, VerifyError> {
+    verify_actuated(setup, initial_state, &ActuatorModel::IDEAL, controls)
+}
+
+/// [`verify`] with the steering actuator's lag between the commanded rates
+/// (`controls`, whose limits are checked) and the rates that move the wheels.
+pub fn verify_actuated(
+    setup: &VerifierSetup<'_>,
+    initial_state: &StateVector,
+    actuator: &ActuatorModel,
+    controls: &[SteeringRates],
+) -> Result<Verdict, VerifyError> {
     crate::state::check_state(initial_state)?;
     let horizon = setup.horizon;
     if controls.len() != horizon.intervals {
@@ -183,13 +195,13 @@ pub fn verify(
     let mut trajectory = Vec::with_capacity(horizon.steps() + 1);
     trajectory.push(*initial_state);
     let mut state = *initial_state;
+    let lag = LagStep::new(actuator.lag_s, horizon.step_s());
+    let mut actual_rates = actuator.start_rates;
     for step in 0..horizon.steps() {
-        state = rk4::step(
-            setup.params,
-            &state,
-            &controls[horizon.interval_of_step(step)],
-            horizon.step_s(),
-        );
+        let command = &controls[horizon.interval_of_step(step)];
+        let (mean_rates, end_rates) = lag.advance(&actual_rates, command);
+        actual_rates = end_rates;
+        state = rk4::step(setup.params, &state, &mean_rates, horizon.step_s());
         if !state.iter().all(|x| x.is_finite()) {
             return Err(VerifyError::Diverged { at: step + 1 });
         }

@@ -12,7 +12,7 @@ use crate::state::{StateVector, SteeringRates};
 use crate::tube::DrivableTube;
 
 /// Version of the wire format; bumped on every incompatible change.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 
 /// Largest encoded message accepted, bytes (a tube of the default maximum
 /// quadrangles is about 130 KiB).
@@ -74,6 +74,11 @@ pub enum CommandKind {
     Fallback,
     /// No obstacle in the tube: keep cruising.
     Cruise,
+    /// No plan holds every constraint from here (the car is outside the
+    /// tube, or the problem has no feasible plan): the first interval of the
+    /// soft-constrained recovery plan, which brings the car back with the
+    /// least violation; flagged, with a brake request. Added in version 2.
+    Recovery,
 }
 
 /// Steering command, published by `planner` once per 100 ms cycle.

@@ -12,6 +12,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod audit;
+pub mod cli;
 pub mod error;
 pub mod ipopt;
 pub mod mpc;
@@ -23,6 +24,8 @@ pub mod sqp;
 
 pub use error::PlanError;
 pub use ipopt::SolveStatus;
-pub use options::{ConstraintForm, ObjectiveForm, PlannerOptions, SolverKind, SEED_RHO};
+pub use options::{
+    ConstraintForm, ObjectiveForm, PlannerOptions, RobustOptions, SolverKind, SEED_RHO,
+};
 pub use plan::{Plan, SolveInfo, SolvedBy};
 pub use planner::{solve, Planner};

@@ -2,19 +2,23 @@
 //! call per 100 ms planning cycle turns the newest state and tube into a
 //! steering command. It never commands from a plan the verifier rejected:
 //! it uses this cycle's verified plan, else the previous verified plan
-//! shifted, else an explicit fallback (hold the lane, brake).
+//! shifted, else an explicit fallback (hold the lane, brake). Where no plan
+//! holds every constraint from the car's state (it is outside the tube, or
+//! the problem is infeasible), a soft-constrained recovery plan from that
+//! state steers it back, commanded as its own kind with a brake request.
 //!
 //! A solve cut short by the deadline leaves an iterate the verifier
 //! rejected. It is never commanded, but the next cycle's solve starts from
 //! it (shifted), so a manoeuvre whose first solve needs more than one
 //! cycle's budget converges over two or three cycles instead of never.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use cis_core::actuator::{ActuatorModel, LagStep};
 use cis_core::rk4;
 use cis_core::state::{StateVector, SteeringRates};
 use cis_core::wire::CommandKind;
-use cis_core::DrivableTube;
+use cis_core::{DrivableTube, TubeError};
 
 use crate::error::PlanError;
 use crate::ipopt::SolveStatus;
@@ -68,17 +72,38 @@ pub struct MpcController {
     /// The last rejected iterate of a solve the deadline stopped: a warm
     /// start only, never a command.
     last_iterate: Option<(Plan, u64)>,
+    /// The last recovery plan: the next recovery's guess, never a command.
+    last_recovery: Option<(Plan, u64)>,
     triggered: bool,
+    deadline: Option<Duration>,
+    actuator: ActuatorTrack,
 }
 
 impl MpcController {
     pub fn new(planner: Planner) -> Self {
+        let options = planner.options();
+        let actuator = ActuatorTrack {
+            lag_s: options.robust.actuator_lag_s,
+            interval_s: options.horizon.interval_s(),
+            last: None,
+        };
+        let deadline = options.max_solve_time;
         Self {
             planner,
             last_verified: None,
             last_iterate: None,
+            last_recovery: None,
             triggered: false,
+            deadline,
+            actuator,
         }
+    }
+
+    /// Records a command sent for `cycle` that did not come from
+    /// [`MpcController::cycle`] (a bridge or stale-input fallback), so that
+    /// the modelled actuator follows what the car was told.
+    pub fn commanded(&mut self, cycle: u64, rates: SteeringRates) {
+        self.actuator.record(cycle, rates);
     }
 
     /// Whether the manoeuvre has started (the first tube with the obstacle arrived).
@@ -90,7 +115,9 @@ impl MpcController {
     pub fn reset(&mut self) {
         self.last_verified = None;
         self.last_iterate = None;
+        self.last_recovery = None;
         self.triggered = false;
+        self.actuator.last = None;
     }
 
     /// Forgets the verified plan and the cut iterate, keeping the trigger:
@@ -100,21 +127,33 @@ impl MpcController {
     pub fn forget_plans(&mut self) {
         self.last_verified = None;
         self.last_iterate = None;
+        self.last_recovery = None;
     }
 
-    /// The state one control interval ahead under constant steering rates,
-    /// by the planner's own model (RK4 at its integration step): where the
-    /// plant will be when a command computed now takes effect.
-    pub fn predict_next_interval(&self, state: &StateVector, rates: &SteeringRates) -> StateVector {
+    /// The state one control interval ahead of `cycle`'s start under
+    /// constant steering rates, by the planner's own model (RK4 at its
+    /// integration step, the modelled actuator): where the plant will be
+    /// when a command computed now takes effect.
+    pub fn predict_next_interval(
+        &self,
+        cycle: u64,
+        state: &StateVector,
+        rates: &SteeringRates,
+    ) -> StateVector {
         let options = self.planner.options();
         let horizon = &options.horizon;
+        let lag = LagStep::new(options.robust.actuator_lag_s, horizon.step_s());
+        let mut actual = self.actuator.rates_at_start_of(cycle);
         (0..horizon.steps_per_interval).fold(*state, |x, _| {
-            rk4::step(&options.params, &x, rates, horizon.step_s())
+            let (mean, end) = lag.advance(&actual, rates);
+            actual = end;
+            rk4::step(&options.params, &x, &mean, horizon.step_s())
         })
     }
 
     /// Bounds each solve's time (the cycle's deadline).
     pub fn set_deadline(&mut self, deadline: Option<Duration>) {
+        self.deadline = deadline;
         self.planner.set_max_solve_time(deadline);
     }
 
@@ -219,83 +258,249 @@ impl MpcController {
             failure: None,
         };
         if !self.triggered && !obstacle_present {
+            self.actuator.record(cycle, decision.rates);
             return decision;
         }
         self.triggered = true;
+        let started = Instant::now();
+        self.planner
+            .set_actuator_rates(self.actuator.rates_at_start_of(cycle));
+        let result = self.solve_strict(cycle, state, tube);
+        self.last_iterate = None;
+        match result {
+            Ok(plan) => self.command_plan(&mut decision, plan, cycle),
+            Err(error) => self.on_failure(&mut decision, error, cycle, state, tube, started),
+        }
+        self.actuator.record(cycle, decision.rates);
+        decision
+    }
+
+    /// The cycle's solve of the full problem, warm from the previous
+    /// cycle's plan, else from the iterate the deadline cut, else cold.
+    fn solve_strict(
+        &mut self,
+        cycle: u64,
+        state: &StateVector,
+        tube: &DrivableTube,
+    ) -> Result<Plan, PlanError> {
         // Warm-start only from the previous cycle's plan (its shift
         // matches). From the iterate the deadline cut, only its controls
         // (shifted) are the guess of a cold solve: its multipliers belong to
         // an unfinished barrier problem and mislead a warm start.
         // An iterate may be two cycles old (planning two ahead): shift it by its age.
-        let iterate = self.last_iterate.as_ref().and_then(|(plan, from)| {
-            let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
-            (1..plan.controls.len())
-                .contains(&age)
-                .then_some((plan, age))
-        });
-        let result = match (previous(&self.last_verified, cycle), iterate) {
-            (Some(verified), _) => self.planner.solve(state, tube, Some(verified)),
-            (None, Some((iterate, age))) => {
-                // `age` is in 1..len, so the tail is not empty.
-                let n = iterate.controls.len();
-                let mut guess = iterate.controls[age..].to_vec();
-                guess.resize(n, iterate.controls[n - 1]);
-                self.planner.solve_from_guess(state, tube, &guess)
-            }
-            (None, None) => self.planner.solve(state, tube, None),
+        if let Some(verified) = previous(&self.last_verified, cycle) {
+            return self.planner.solve(state, tube, Some(verified));
+        }
+        match shifted_guess(&self.last_iterate, cycle) {
+            Some(guess) => self.planner.solve_from_guess(state, tube, &guess),
+            None => self.planner.solve(state, tube, None),
+        }
+    }
+
+    fn command_plan(&mut self, decision: &mut CycleDecision, plan: Plan, cycle: u64) {
+        decision.kind = CommandKind::Plan;
+        decision.rates = plan.controls[0];
+        decision.brake_request = false;
+        decision.status = plan.info.status.to_string();
+        decision.iterations += plan.info.iterations;
+        decision.build_s += plan.info.build_s;
+        decision.solve_s += plan.info.solve_time_s;
+        decision.verify_s += plan.info.verify_s;
+        decision.source_plan_cycle = Some(cycle);
+        self.last_verified = Some((plan.clone(), cycle));
+        self.last_recovery = None;
+        decision.plan = Some(plan);
+    }
+
+    /// No verified plan from the full problem: a recovery plan from where
+    /// the car is when the car is outside the tube or the problem is
+    /// infeasible, else (a cut solve) the previous plan shifted, else the
+    /// flagged fallback.
+    fn on_failure(
+        &mut self,
+        decision: &mut CycleDecision,
+        error: PlanError,
+        cycle: u64,
+        state: &StateVector,
+        tube: &DrivableTube,
+        started: Instant,
+    ) {
+        decision.failure = Some(error.to_string());
+        let recoverable = match &error {
+            PlanError::Infeasible { status, .. } => *status != SolveStatus::DeadlineExceeded,
+            PlanError::InvalidTube(TubeError::StartOutside { .. }) => true,
+            _ => false,
         };
-        self.last_iterate = None;
-        match result {
-            Ok(plan) => {
-                decision.kind = CommandKind::Plan;
-                decision.rates = plan.controls[0];
-                decision.status = plan.info.status.to_string();
-                decision.iterations = plan.info.iterations;
-                decision.build_s = plan.info.build_s;
-                decision.solve_s = plan.info.solve_time_s;
-                decision.verify_s = plan.info.verify_s;
-                decision.source_plan_cycle = Some(cycle);
-                self.last_verified = Some((plan.clone(), cycle));
-                decision.plan = Some(plan);
+        if let PlanError::Infeasible {
+            status,
+            iterations,
+            rejected,
+            ..
+        } = error
+        {
+            decision.status = status.to_string();
+            decision.iterations = iterations;
+            decision.build_s = rejected.info.build_s;
+            decision.solve_s = rejected.info.solve_time_s;
+            decision.verify_s = rejected.info.verify_s;
+            if status == SolveStatus::DeadlineExceeded {
+                self.last_iterate = Some((*rejected, cycle));
             }
-            Err(error) => {
-                decision.failure = Some(error.to_string());
-                if let PlanError::Infeasible {
-                    status,
-                    iterations,
-                    rejected,
-                    ..
-                } = error
-                {
-                    decision.status = status.to_string();
-                    decision.iterations = iterations;
-                    decision.build_s = rejected.info.build_s;
-                    decision.solve_s = rejected.info.solve_time_s;
-                    decision.verify_s = rejected.info.verify_s;
-                    if status == SolveStatus::DeadlineExceeded {
-                        self.last_iterate = Some((*rejected, cycle));
-                    }
-                } else {
-                    decision.status = "invalid_input".into();
-                }
-                match self.shifted_rates(cycle) {
-                    Some((rates, from)) => {
-                        decision.kind = CommandKind::Shifted;
-                        decision.rates = rates;
-                        decision.source_plan_cycle = Some(from);
-                    }
-                    _ => {
-                        // Hold the lane: steer back towards steady cornering
-                        // (rate-limited) rather than freeze a steering angle
-                        // that may be mid-manoeuvre, and brake.
-                        decision.kind = CommandKind::Fallback;
-                        decision.rates = self.fallback_rates(state, tube);
-                        decision.brake_request = true;
-                    }
-                }
+        } else {
+            decision.status = "invalid_input".into();
+        }
+        if recoverable && self.recover(decision, cycle, state, tube, started) {
+            return;
+        }
+        match self.shifted_rates(cycle) {
+            Some((rates, from)) => {
+                decision.kind = CommandKind::Shifted;
+                decision.rates = rates;
+                decision.source_plan_cycle = Some(from);
+            }
+            _ => {
+                // Hold the lane: steer back towards steady cornering
+                // (rate-limited) rather than freeze a steering angle
+                // that may be mid-manoeuvre, and brake.
+                decision.kind = CommandKind::Fallback;
+                decision.rates = self.fallback_rates(state, tube);
+                decision.brake_request = true;
             }
         }
-        decision
+    }
+
+    /// The soft-constrained recovery solve within what is left of the
+    /// cycle's budget. Returns whether it gave the command: a verified plan
+    /// (the back-off alone made the problem infeasible) or a recovery.
+    fn recover(
+        &mut self,
+        decision: &mut CycleDecision,
+        cycle: u64,
+        state: &StateVector,
+        tube: &DrivableTube,
+        started: Instant,
+    ) -> bool {
+        let budget = match self.deadline {
+            Some(deadline) => match deadline.checked_sub(started.elapsed()) {
+                Some(left) if left >= MIN_RECOVERY_BUDGET => Some(left),
+                _ => return false,
+            },
+            None => None,
+        };
+        let guess = shifted_guess(&self.last_recovery, cycle)
+            .or_else(|| previous(&self.last_verified, cycle).map(|p| shift_controls(p, 1)))
+            .unwrap_or_else(|| self.planner.steer_back_guess(state, tube));
+        self.planner.set_max_solve_time(budget);
+        let result = self.planner.solve_recovery(state, tube, &guess);
+        self.planner.set_max_solve_time(self.deadline);
+        match result {
+            Ok(plan) => {
+                self.command_plan(decision, plan, cycle);
+                decision.failure = None;
+                true
+            }
+            Err(PlanError::Infeasible {
+                status, rejected, ..
+            }) if recovery_usable(&rejected) => {
+                decision.kind = CommandKind::Recovery;
+                decision.rates = rejected.controls[0];
+                decision.brake_request = true;
+                decision.status = status.to_string();
+                decision.iterations += rejected.info.iterations;
+                decision.solve_s += rejected.info.solve_time_s;
+                decision.verify_s += rejected.info.verify_s;
+                decision.source_plan_cycle = Some(cycle);
+                if let Some(v) = rejected.verdict.largest_violation() {
+                    decision.failure = Some(format!(
+                        "{}; recovery plan: {v}",
+                        decision.failure.take().unwrap_or_default()
+                    ));
+                }
+                // The car leaves the verified plan's path: never shift it later.
+                self.last_verified = None;
+                self.last_recovery = Some((*rejected, cycle));
+                true
+            }
+            Err(error) => {
+                decision.failure = Some(format!(
+                    "{}; recovery failed: {error}",
+                    decision.failure.take().unwrap_or_default()
+                ));
+                false
+            }
+        }
+    }
+}
+
+/// The least time a recovery solve is started with.
+const MIN_RECOVERY_BUDGET: Duration = Duration::from_millis(5);
+
+/// A recovery plan is commanded only if it keeps the steering within its
+/// limits: the tube and the slips are what it may exceed.
+fn recovery_usable(plan: &Plan) -> bool {
+    use cis_core::verify::Constraint as C;
+    plan.verdict
+        .margins
+        .iter()
+        .filter(|m| {
+            matches!(
+                m.constraint,
+                C::FrontSteeringAngle
+                    | C::RearSteeringAngle
+                    | C::FrontSteeringRate
+                    | C::RearSteeringRate
+                    | C::RearSteeringLocked
+            )
+        })
+        .all(|m| !m.is_violated())
+        && plan.controls.iter().flatten().all(|v| v.is_finite())
+}
+
+/// The controls of the plan in `slot` shifted by its age to `cycle`, the
+/// last interval repeated; `None` if it is not from a cycle before.
+fn shifted_guess(slot: &Option<(Plan, u64)>, cycle: u64) -> Option<Vec<SteeringRates>> {
+    let (plan, from) = slot.as_ref()?;
+    let age = usize::try_from(cycle.checked_sub(*from)?).ok()?;
+    (1..plan.controls.len())
+        .contains(&age)
+        .then(|| shift_controls(plan, age))
+}
+
+/// `plan`'s controls moved `age` intervals ahead (`age` < their count).
+fn shift_controls(plan: &Plan, age: usize) -> Vec<SteeringRates> {
+    let n = plan.controls.len();
+    let mut guess = plan.controls[age..].to_vec();
+    guess.resize(n, plan.controls[n - 1]);
+    guess
+}
+
+/// The actual steering rates of a lagged actuator, tracked from the
+/// commands: the rates at the start of each cycle follow from the previous
+/// cycle's start and command by the same lag the plan models.
+#[derive(Debug, Clone, Copy)]
+struct ActuatorTrack {
+    lag_s: f64,
+    interval_s: f64,
+    /// The last commanded cycle, the rates at its start and its command.
+    last: Option<(u64, SteeringRates, SteeringRates)>,
+}
+
+impl ActuatorTrack {
+    fn rates_at_start_of(&self, cycle: u64) -> SteeringRates {
+        match self.last {
+            Some((from, start, _)) if from == cycle => start,
+            Some((from, start, command)) if from < cycle => ActuatorModel {
+                lag_s: self.lag_s,
+                start_rates: start,
+            }
+            .rates_after(&command, (cycle - from) as f64 * self.interval_s),
+            _ => [0.0, 0.0],
+        }
+    }
+
+    fn record(&mut self, cycle: u64, command: SteeringRates) {
+        let start = self.rates_at_start_of(cycle);
+        self.last = Some((cycle, start, command));
     }
 }
 

@@ -46,6 +46,62 @@ pub enum SolverKind {
     Ipopt,
 }
 
+/// What the plan keeps in reserve for a plant that differs from the model,
+/// and the steering actuator the prediction assumes. The verifier still
+/// checks the real tube and the real slip limit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobustOptions {
+    /// How far inside the tube the plan keeps the CG once the margin has
+    /// grown, m: a back-off for the deviations a closed loop sees.
+    pub tube_margin_m: f64,
+    /// Time over which the margin grows linearly from 0 at the plan's
+    /// start (the measured position needs none; uncertainty grows with the
+    /// prediction), s.
+    pub margin_growth_s: f64,
+    /// Time constant of the steering actuator's first-order lag that the
+    /// prediction models, s (0: the seed's ideal actuator).
+    pub actuator_lag_s: f64,
+}
+
+impl RobustOptions {
+    /// The exact optimum of the seed's problem: no back-off, ideal actuator.
+    pub const OFF: Self = Self {
+        tube_margin_m: 0.0,
+        margin_growth_s: 0.0,
+        actuator_lag_s: 0.0,
+    };
+
+    /// The closed-loop default, chosen by the robustness campaign (README).
+    pub const CLOSED_LOOP: Self = Self {
+        tube_margin_m: 0.10,
+        margin_growth_s: 0.5,
+        actuator_lag_s: 0.0,
+    };
+
+    /// The back-off at prediction time `t_s`, m.
+    pub fn tube_margin_at_m(&self, t_s: f64) -> f64 {
+        if self.margin_growth_s > 0.0 {
+            self.tube_margin_m * (t_s / self.margin_growth_s).min(1.0)
+        } else {
+            self.tube_margin_m
+        }
+    }
+
+    /// Checks the values: finite, margin and lag >= 0.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, value, max) in [
+            ("tube_margin_m", self.tube_margin_m, 1.0),
+            ("margin_growth_s", self.margin_growth_s, 3.0),
+            ("actuator_lag_s", self.actuator_lag_s, 0.5),
+        ] {
+            if !(value.is_finite() && (0.0..=max).contains(&value)) {
+                return Err(format!("{name} must be in [0, {max}], got {value}"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The seed's aggregation parameter for every KS function.
 pub const SEED_RHO: f64 = 80.0;
 
@@ -72,6 +128,8 @@ pub struct PlannerOptions {
     /// IPOPT's bound on the unscaled constraint violation (`constr_viol_tol`).
     pub constraint_tolerance: f64,
     pub verifier: VerifierTolerances,
+    /// Back-off and actuator model for closed-loop robustness.
+    pub robust: RobustOptions,
     /// IPOPT's `mu_init` for warm-started solves.
     pub warm_start_mu_init: f64,
     /// IPOPT's warm-start bound pushes and fractions.
@@ -106,6 +164,7 @@ impl Default for PlannerOptions {
             tolerance: 1e-8,
             constraint_tolerance: 1e-7,
             verifier: VerifierTolerances::default(),
+            robust: RobustOptions::OFF,
             warm_start_mu_init: 1e-4,
             warm_start_push: 1e-6,
             print_level: 0,
@@ -159,6 +218,10 @@ impl PlannerOptionsBuilder {
     }
     pub fn params(mut self, params: VehicleParams) -> Self {
         self.options.params = params;
+        self
+    }
+    pub fn robust(mut self, robust: RobustOptions) -> Self {
+        self.options.robust = robust;
         self
     }
     pub fn print_level(mut self, level: i32) -> Self {

@@ -7,7 +7,7 @@ use std::time::Instant;
 use cis_core::state::{check_state, StateVector, SteeringRates, DELTA_F, DELTA_R, U, X, Y};
 use cis_core::steady::steady_cornering;
 use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
-use cis_core::verify::{verify, VerifierSetup};
+use cis_core::verify::{verify_actuated, VerifierSetup};
 use cis_core::DrivableTube;
 
 use crate::error::PlanError;
@@ -46,7 +46,26 @@ pub struct Planner {
     start: Vec<f64>,
     /// The last tube that passed validation.
     validated_tube: Option<DrivableTube>,
+    /// The steering actuator's actual rates at the next plan's start (with
+    /// a modelled lag; set by the caller that tracks them).
+    actuator_rates: SteeringRates,
 }
+
+/// How a solve treats the tube: strictly (with the back-off), or as a
+/// recovery funnel from wherever the car is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TubeMode {
+    Strict,
+    Recovery,
+}
+
+/// The time over which a recovery plan must bring the car back into the
+/// tube, s.
+pub const RECOVERY_RETURN_S: f64 = 1.0;
+
+/// The funnel's width beyond the start's excess, m: a start on the edge
+/// moving outwards needs room to turn back.
+const RECOVERY_ALLOWANCE_M: f64 = 0.05;
 
 /// A steering angle this close to steady cornering's needs no steer-back
 /// guess (the seed's start differs from the target lane's by 4e-5 rad).
@@ -110,6 +129,10 @@ fn new_solver(options: &PlannerOptions, warm: bool) -> Result<IpoptSolver, PlanE
 
 impl Planner {
     pub fn new(options: PlannerOptions) -> Result<Self, PlanError> {
+        options
+            .robust
+            .validate()
+            .map_err(|e| PlanError::UnsupportedOptions(format!("robust options: {e}")))?;
         let layout = Layout::new(&options);
         let workspace = Workspace::new(&layout);
         let start = vec![0.0; layout.variables];
@@ -145,7 +168,14 @@ impl Planner {
             workspace,
             start,
             validated_tube: None,
+            actuator_rates: [0.0, 0.0],
         })
+    }
+
+    /// The actual steering rates at the next plan's start, for a modelled
+    /// actuator lag (ignored without one).
+    pub fn set_actuator_rates(&mut self, rates: SteeringRates) {
+        self.actuator_rates = rates;
     }
 
     pub fn options(&self) -> &PlannerOptions {
@@ -172,7 +202,7 @@ impl Planner {
             }
             Some(previous) => {
                 let (x, multipliers) = self.shifted(previous)?;
-                self.run(initial_state, tube, x, Some(multipliers))
+                self.run(initial_state, tube, x, Some(multipliers), TubeMode::Strict)
             }
         }
     }
@@ -219,6 +249,29 @@ impl Planner {
         tube: &DrivableTube,
         guess: &[SteeringRates],
     ) -> Result<Plan, PlanError> {
+        let x = self.guess_point(guess)?;
+        self.run(initial_state, tube, x, None, TubeMode::Strict)
+    }
+
+    /// The soft-constrained recovery solve, for a car outside the tube or a
+    /// problem with no feasible plan: no back-off, and the tube relaxed by
+    /// the start's excess, shrinking to nothing over [`RECOVERY_RETURN_S`]
+    /// (a funnel back into the tube). Where even that is infeasible, the
+    /// SQP's elastic mode ends at the least violation it finds and the
+    /// lowest peak there. The verifier judges the result against the real
+    /// tube: `Ok` only if it holds every constraint; otherwise the rejected
+    /// plan is the recovery, never to be commanded as a plan.
+    pub fn solve_recovery(
+        &mut self,
+        initial_state: &StateVector,
+        tube: &DrivableTube,
+        guess: &[SteeringRates],
+    ) -> Result<Plan, PlanError> {
+        let x = self.guess_point(guess)?;
+        self.run(initial_state, tube, x, None, TubeMode::Recovery)
+    }
+
+    fn guess_point(&self, guess: &[SteeringRates]) -> Result<Vec<f64>, PlanError> {
         if guess.len() != self.layout.intervals || guess.iter().flatten().any(|v| !v.is_finite()) {
             return Err(PlanError::InvalidWarmStart(format!(
                 "the guess needs {} finite steering-rate pairs, got {}",
@@ -232,7 +285,7 @@ impl Planner {
                 x[self.layout.control_column(axis, j)] = rates[axis];
             }
         }
-        self.run(initial_state, tube, x, None)
+        Ok(x)
     }
 
     fn run(
@@ -241,6 +294,7 @@ impl Planner {
         tube: &DrivableTube,
         mut x: Vec<f64>,
         multipliers: Option<Multipliers>,
+        mode: TubeMode,
     ) -> Result<Plan, PlanError> {
         let started = Instant::now();
         let build_span = tracing::info_span!("build").entered();
@@ -251,17 +305,30 @@ impl Planner {
             tube.validate(DEFAULT_MAX_QUADRANGLES)?;
             self.validated_tube = Some(tube.clone());
         }
+        let start_tolerance_m = match mode {
+            TubeMode::Strict => self.options.verifier.tube_m,
+            TubeMode::Recovery => f64::INFINITY, // the funnel starts where the car is
+        };
         tube.check_start(
             [initial_state[X], initial_state[Y]],
             initial_state[U] * self.options.horizon.duration_s(),
-            self.options.verifier.tube_m,
+            start_tolerance_m,
         )?;
         let terminal = steady_cornering(
             &self.options.params,
             initial_state[U],
             tube.target_lane.curvature_1_m(),
         )?;
-        let data = ProblemData::new(&self.options, *initial_state, tube.clone(), terminal);
+        let mut data = ProblemData::new(&self.options, *initial_state, tube.clone(), terminal);
+        data.actuator.start_rates = self.actuator_rates;
+        if mode == TubeMode::Recovery {
+            let excess_m = tube.distance_outside([initial_state[X], initial_state[Y]]);
+            let step_s = self.options.horizon.step_s();
+            for (p, offset) in data.edge_offset_m.iter_mut().enumerate() {
+                let left = (1.0 - p as f64 * step_s / RECOVERY_RETURN_S).max(0.0);
+                *offset = -(excess_m.max(0.0) + RECOVERY_ALLOWANCE_M) * left;
+            }
+        }
         self.workspace.invalidate();
 
         if self.layout.epigraph && multipliers.is_none() {
@@ -352,7 +419,7 @@ impl Planner {
             four_wheel: self.options.four_wheel,
             tolerances: &self.options.verifier,
         };
-        let verdict = verify(&setup, initial_state, &controls)?;
+        let verdict = verify_actuated(&setup, initial_state, &data.actuator, &controls)?;
         let verify_s = verify_started.elapsed().as_secs_f64();
         verify_span.record("feasible", verdict.feasible);
         drop(verify_span);

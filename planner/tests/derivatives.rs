@@ -7,7 +7,7 @@ use cis_planner::ocp::eval::{
     constraints, jacobian, objective, objective_gradient, ProblemData, Workspace,
 };
 use cis_planner::ocp::layout::Layout;
-use cis_planner::{ConstraintForm, ObjectiveForm, PlannerOptions};
+use cis_planner::{ConstraintForm, ObjectiveForm, PlannerOptions, RobustOptions};
 
 fn check(options: PlannerOptions) {
     check_layout(&options, Layout::new(&options));
@@ -22,12 +22,14 @@ fn check_layout(options: &PlannerOptions, layout: Layout) {
         scenario.tube.target_lane.curvature_1_m(),
     )
     .unwrap();
-    let data = ProblemData::new(
+    let mut data = ProblemData::new(
         &options,
         scenario.initial_state,
         scenario.tube.clone(),
         terminal,
     );
+    // A lagged actuator starts mid-motion, so its carried rate matters too.
+    data.actuator.start_rates = [0.05, -0.02];
     let mut ws = Workspace::new(&layout);
     // A generic point: a left-right steering pattern and, for the epigraph, s.
     let mut x: Vec<f64> = (0..layout.variables)
@@ -143,4 +145,27 @@ fn a_working_set_of_points_keeps_the_derivatives_exact() {
     assert!(!layout.has_all_points());
     assert!(layout.constraints < Layout::new(&options).constraints);
     check_layout(&options, layout);
+}
+
+#[test]
+fn actuator_lag_and_tube_margin_keep_the_derivatives_exact() {
+    let robust = RobustOptions {
+        tube_margin_m: 0.1,
+        margin_growth_s: 0.5,
+        actuator_lag_s: 0.05,
+    };
+    for four_wheel in [false, true] {
+        check(PlannerOptions {
+            four_wheel,
+            robust,
+            ..PlannerOptions::default()
+        });
+    }
+    check(PlannerOptions {
+        objective: ObjectiveForm::Ks { rho: 80.0 },
+        slip_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
+        edge_constraints: ConstraintForm::KsPerInterval { rho: 80.0 },
+        robust,
+        ..PlannerOptions::default()
+    });
 }

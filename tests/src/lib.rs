@@ -196,7 +196,7 @@ pub fn assert_only_verified_plans<'a>(lines: impl IntoIterator<Item = &'a serde_
     for line in lines {
         let kind = line["kind"].as_str().unwrap_or_default();
         assert!(
-            ["plan", "shifted", "fallback", "cruise"].contains(&kind),
+            ["plan", "shifted", "fallback", "cruise", "recovery"].contains(&kind),
             "{line}"
         );
         if kind == "plan" {

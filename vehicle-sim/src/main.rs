@@ -175,6 +175,7 @@ impl Sim {
             CommandKind::Shifted => "shifted",
             CommandKind::Fallback => "fallback",
             CommandKind::Cruise => "cruise",
+            CommandKind::Recovery => "recovery",
         };
         *self.kinds.entry(kind).or_default() += 1;
         if command.brake_request {

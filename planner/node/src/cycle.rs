@@ -236,6 +236,9 @@ impl Loop {
                 CommandKind::Fallback => {
                     tracing::warn!(cycle = state.cycle, %why, "no verified plan at all: fallback (hold the lane, brake)")
                 }
+                CommandKind::Recovery => {
+                    tracing::warn!(cycle = state.cycle, %why, "no plan holds every constraint from here: recovery plan (back into the tube, brake)")
+                }
                 _ => {}
             }
         }
@@ -306,9 +309,9 @@ impl Loop {
             .filter(|a| a.cycle == state.cycle)
             .map_or([0.0, 0.0], |a| a.steering_rates_rad_s);
         let next = state.cycle + 1;
-        let predicted = self
-            .controller
-            .predict_next_interval(&state.state, &executing);
+        let predicted =
+            self.controller
+                .predict_next_interval(state.cycle, &state.state, &executing);
         if !self.controller.would_plan(tube.obstacle_present)
             || self.controller.has_warm_start_for(next)
             || self.controller.cold_solve_fits_a_cycle()
@@ -328,7 +331,9 @@ impl Loop {
         );
         Ok(Target {
             cycle: next + 1,
-            from: self.controller.predict_next_interval(&predicted, &bridge),
+            from: self
+                .controller
+                .predict_next_interval(next, &predicted, &bridge),
             deadline: self.deadline.map(|d| d + CYCLE),
         })
     }
@@ -351,6 +356,7 @@ impl Loop {
             brake_request,
         };
         self.commands.send(&command).map_err(|e| e.to_string())?;
+        self.controller.commanded(cycle, rates);
         Ok(command)
     }
 

@@ -12,6 +12,7 @@ use std::time::Duration;
 
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_planner::audit::AuditLayer;
+use cis_planner::cli::RobustArgs;
 use cis_planner::mpc::MpcController;
 use cis_planner::{Planner, PlannerOptions, SolverKind};
 use cis_transport::{services, Receiver};
@@ -52,6 +53,8 @@ pub struct Args {
     /// restarted process starts a new sequence that subscribers accept).
     #[arg(long)]
     pub publisher_id: Option<u32>,
+    #[command(flatten)]
+    pub robust: RobustArgs,
 }
 
 fn main() -> ExitCode {
@@ -105,6 +108,7 @@ fn run(args: &Args) -> Result<(), String> {
         None => Some(Duration::from_millis(80)),
     };
     let options = PlannerOptions {
+        robust: args.robust.options()?,
         four_wheel: args.four_wheel,
         solver: args.solver,
         max_solve_time: deadline,

@@ -4,6 +4,7 @@
 //! line search) and derivatives (on demand). Buffers are allocated once per
 //! layout; a solve allocates nothing in its loop.
 
+use cis_core::actuator::{ActuatorModel, LagStep};
 use cis_core::lane::TerminalResiduals;
 use cis_core::model::{slip_angle_gradient, slip_angles_rad};
 use cis_core::rk4;
@@ -21,6 +22,12 @@ use crate::options::{ConstraintForm, ObjectiveForm, PlannerOptions};
 pub struct ProblemData {
     pub params: VehicleParams,
     pub initial_state: StateVector,
+    /// The steering actuator between the controls (commanded rates) and
+    /// the rates that move the wheels, with its rates at the start.
+    pub actuator: ActuatorModel,
+    /// Added to both edge distances at each integration point (0..=points):
+    /// positive tightens the tube (back-off), negative relaxes it (recovery).
+    pub edge_offset_m: Vec<f64>,
     pub tube: DrivableTube,
     pub terminal: SteadyCornering,
     pub step_s: f64,
@@ -42,9 +49,21 @@ impl ProblemData {
             ConstraintForm::Ks { rho } | ConstraintForm::KsPerInterval { rho } => rho,
             ConstraintForm::PerPoint => f64::NAN,
         };
+        let points = options.horizon.steps();
         Self {
             params: options.params,
             initial_state,
+            actuator: ActuatorModel {
+                lag_s: options.robust.actuator_lag_s,
+                start_rates: [0.0, 0.0],
+            },
+            edge_offset_m: (0..=points)
+                .map(|p| {
+                    options
+                        .robust
+                        .tube_margin_at_m(p as f64 * options.horizon.step_s())
+                })
+                .collect(),
             tube,
             terminal,
             step_s: options.horizon.step_s(),
@@ -86,6 +105,10 @@ pub struct Workspace {
     /// Sensitivity d state / d controls, row-major `NX x controls`, and its successor.
     sensitivity: Vec<f64>,
     sensitivity_next: Vec<f64>,
+    /// Per axis: d (actual rate at the step's start) / d commands, and
+    /// d (mean rate over the step) / d commands (the actuator's lag).
+    rate_sensitivity: [Vec<f64>; 2],
+    mean_rate_sensitivity: [Vec<f64>; 2],
     row_gradient: Vec<f64>,
     /// Dense gradients of the aggregated rows and the objective.
     objective_gradient: Vec<f64>,
@@ -122,6 +145,8 @@ impl Workspace {
             interval_edge: vec![KsAggregate::new(1.0); layout.intervals],
             sensitivity: vec![0.0; NX * n],
             sensitivity_next: vec![0.0; NX * n],
+            rate_sensitivity: [vec![0.0; layout.intervals], vec![0.0; layout.intervals]],
+            mean_rate_sensitivity: [vec![0.0; layout.intervals], vec![0.0; layout.intervals]],
             row_gradient: vec![0.0; n],
             objective_gradient: vec![0.0; n],
             slip_gradient: [vec![0.0; n], vec![0.0; n]],
@@ -165,14 +190,13 @@ pub fn ensure_values(layout: &Layout, data: &ProblemData, ws: &mut Workspace, x:
     ws.values_valid = false;
     ws.derivatives_valid = false;
     ws.trajectory[0] = data.initial_state;
+    let lag = LagStep::new(data.actuator.lag_s, data.step_s);
+    let mut actual_rates = data.actuator.start_rates;
     for i in 0..layout.points {
         let interval = i / layout.steps_per_interval;
-        ws.trajectory[i + 1] = rk4::step(
-            &data.params,
-            &ws.trajectory[i],
-            &rates(layout, x, interval),
-            data.step_s,
-        );
+        let (mean_rates, end_rates) = lag.advance(&actual_rates, &rates(layout, x, interval));
+        actual_rates = end_rates;
+        ws.trajectory[i + 1] = rk4::step(&data.params, &ws.trajectory[i], &mean_rates, data.step_s);
     }
     if !ws.trajectory[layout.points].iter().all(|v| v.is_finite()) {
         return false;
@@ -189,6 +213,8 @@ pub fn ensure_values(layout: &Layout, data: &ProblemData, ws: &mut Workspace, x:
             Station::After => quadrangles - 1,
         };
         ws.edges[i] = data.tube.edge_distances(hint, p);
+        ws.edges[i].right_m += data.edge_offset_m[i];
+        ws.edges[i].left_m += data.edge_offset_m[i];
     }
     ws.terminal = Some(
         data.tube
@@ -352,14 +378,18 @@ pub fn ensure_derivatives(
     let positions = [data.params.front_axle_m, data.params.rear_axle_position_m()];
     let steers = [DELTA_F, DELTA_R];
 
+    let lag = LagStep::new(data.actuator.lag_s, data.step_s);
+    let mut actual_rates = data.actuator.start_rates;
+    ws.rate_sensitivity.iter_mut().for_each(|d| d.fill(0.0));
     for i in 0..layout.points {
         let interval = i / layout.steps_per_interval;
-        let (_, step) = rk4::step_with_jacobian(
-            &data.params,
-            &ws.trajectory[i],
-            &rates(layout, x, interval),
-            data.step_s,
-        );
+        let (mean_rates, end_rates) = lag.advance(&actual_rates, &rates(layout, x, interval));
+        actual_rates = end_rates;
+        let (_, step) =
+            rk4::step_with_jacobian(&data.params, &ws.trajectory[i], &mean_rates, data.step_s);
+        if !lag.is_ideal() {
+            propagate_rate_sensitivity(ws, &lag, interval, layout.axes);
+        }
         // S_next = Phi_x S + Phi_u E_interval, over the columns that can be
         // nonzero, a row of S at a time (contiguous, so it vectorises);
         // Phi_x's structural zeros (x and y feed nothing back) are skipped.
@@ -378,8 +408,15 @@ pub fn ensure_derivatives(
                         *out += d * s;
                     }
                 }
-                ws.sensitivity_next[r * n + layout.control_column(axis, interval)] +=
-                    step.d_rates[r][axis];
+                let d_rate = step.d_rates[r][axis];
+                if lag.is_ideal() {
+                    next[interval] += d_rate; // column control_column(axis, interval)
+                } else if d_rate != 0.0 {
+                    // The step's mean rate depends on every command so far.
+                    for (out, &d) in next.iter_mut().zip(&ws.mean_rate_sensitivity[axis]) {
+                        *out += d_rate * d;
+                    }
+                }
             }
         }
         std::mem::swap(&mut ws.sensitivity, &mut ws.sensitivity_next);
@@ -490,6 +527,9 @@ pub fn ensure_derivatives(
                 );
             }
         }
+        if !lag.is_ideal() && p % layout.steps_per_interval == 0 {
+            write_angle_rows_from_sensitivity(layout, ws, p / layout.steps_per_interval);
+        }
         // An interval's aggregated rows are complete at its last point.
         if p % layout.steps_per_interval == 0 {
             if layout.slip_rows == SlipRows::IntervalKs {
@@ -533,9 +573,10 @@ pub fn ensure_derivatives(
             );
         }
     }
-    // Steering angle at knot k: delta_0 + interval_s * (sum of the rates before k).
+    // Steering angle at knot k: delta_0 + interval_s * (sum of the rates
+    // before k) for the ideal actuator (with a lag, written in the loop).
     ws.row_gradient.fill(data.interval_s);
-    for axis in 0..layout.axes {
+    for axis in (0..layout.axes).filter(|_| lag.is_ideal()) {
         for knot in 1..=layout.intervals {
             layout.write_row(
                 &mut ws.jacobian,
@@ -618,6 +659,45 @@ pub fn jacobian(
     }
     values.copy_from_slice(&ws.jacobian);
     true
+}
+
+/// Steps the actuator's rate sensitivities over one integration step of
+/// `interval`: the mean rate's `(1 - a) D + a e_j` and the end rate's
+/// `b D + (1 - b) e_j` (`D` = d actual rate / d commands of the same axis).
+fn propagate_rate_sensitivity(ws: &mut Workspace, lag: &LagStep, interval: usize, axes: usize) {
+    let (a, b) = (lag.mean_command_weight, lag.decay);
+    for axis in 0..axes {
+        let start = &mut ws.rate_sensitivity[axis][..=interval];
+        let mean = &mut ws.mean_rate_sensitivity[axis][..=interval];
+        for (m, d) in mean.iter_mut().zip(start.iter_mut()) {
+            *m = (1.0 - a) * *d;
+            *d *= b;
+        }
+        mean[interval] += a;
+        start[interval] += 1.0 - b;
+    }
+}
+
+/// The steering-angle rows at `knot` from the sensitivity's steering rows.
+fn write_angle_rows_from_sensitivity(layout: &Layout, ws: &mut Workspace, knot: usize) {
+    for (axis, steer) in [DELTA_F, DELTA_R].into_iter().enumerate().take(layout.axes) {
+        let mut unit = [0.0; NX];
+        unit[steer] = 1.0;
+        project(
+            layout,
+            &ws.sensitivity,
+            &unit,
+            knot,
+            1.0,
+            &mut ws.row_gradient,
+        );
+        layout.write_row(
+            &mut ws.jacobian,
+            layout.angle_start + axis * layout.intervals + knot - 1,
+            &ws.row_gradient,
+            0.0,
+        );
+    }
 }
 
 /// `out[c] = scale * sum_k gradient[k] S[k][c]` over the first `active`

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use cis_core::road::{generate, LaneChangeSide, RoadSpec, Turn};
+use cis_planner::cli::RobustArgs;
 use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO};
 use clap::{Args, ValueEnum};
 
@@ -81,6 +82,8 @@ pub struct PlanArgs {
     /// Overlay an actual trajectory on the plot (the JSON `vehicle-sim` writes).
     #[arg(long, value_name = "FILE", requires = "plot")]
     actual: Option<PathBuf>,
+    #[command(flatten)]
+    robust: RobustArgs,
 }
 
 pub fn run(args: &PlanArgs) -> ExitCode {
@@ -97,7 +100,15 @@ pub fn run(args: &PlanArgs) -> ExitCode {
         obstacle_m: args.obstacle,
         ..RoadSpec::default()
     };
+    let robust = match args.robust.options() {
+        Ok(robust) => robust,
+        Err(e) => {
+            eprintln!("cis plan: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let options = PlannerOptions::builder()
+        .robust(robust)
         .four_wheel(args.four_wheel)
         .objective(match args.objective {
             Objective::Epigraph => ObjectiveForm::Epigraph,

@@ -1,0 +1,58 @@
+//! Command-line argument groups shared by the binaries that plan (`cis`
+//! and the `planner` process), so each option is defined once.
+
+use crate::options::RobustOptions;
+
+/// On or off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Toggle {
+    On,
+    Off,
+}
+
+/// Robust planning: the back-off and the modelled actuator.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RobustArgs {
+    /// Robust planning for a plant that differs from the model: the plan
+    /// keeps a back-off inside the tube that grows over the prediction.
+    /// `off` plans the seed problem's exact optimum (zero margin).
+    #[arg(long, value_enum, default_value = "on")]
+    pub robust: Toggle,
+    /// With --robust on: the back-off inside the tube once grown, m, in [0, 1].
+    #[arg(long, value_name = "M", default_value_t = RobustOptions::CLOSED_LOOP.tube_margin_m)]
+    pub tube_margin: f64,
+    /// With --robust on: the time over which the back-off grows from 0, s, in [0, 3].
+    #[arg(long, value_name = "S", default_value_t = RobustOptions::CLOSED_LOOP.margin_growth_s)]
+    pub margin_growth: f64,
+    /// The steering actuator's lag (first-order time constant) that the
+    /// prediction models, ms, in [0, 500]; 0 = the ideal actuator. Set it
+    /// when the car's lag is known (with either --robust).
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub model_actuator_lag: f64,
+}
+
+impl RobustArgs {
+    /// The options these arguments give, or an error naming the flag.
+    pub fn options(&self) -> Result<RobustOptions, String> {
+        let checks = [
+            ("--tube-margin", self.tube_margin, 1.0),
+            ("--margin-growth", self.margin_growth, 3.0),
+            ("--model-actuator-lag", self.model_actuator_lag, 500.0),
+        ];
+        for (flag, value, max) in checks {
+            if !(value.is_finite() && (0.0..=max).contains(&value)) {
+                return Err(format!("{flag} must be in [0, {max}], got {value}"));
+            }
+        }
+        let mut options = match self.robust {
+            Toggle::On => RobustOptions {
+                tube_margin_m: self.tube_margin,
+                margin_growth_s: self.margin_growth,
+                ..RobustOptions::CLOSED_LOOP
+            },
+            Toggle::Off => RobustOptions::OFF,
+        };
+        options.actuator_lag_s = self.model_actuator_lag * 1e-3;
+        Ok(options)
+    }
+}
