@@ -1,6 +1,7 @@
 //! Command-line argument groups shared by the binaries that plan (`cis`
 //! and the `planner` process), so each option is defined once.
 
+use crate::estimate::EstimatorOptions;
 use crate::options::RobustOptions;
 
 /// On or off.
@@ -29,6 +30,10 @@ pub struct RobustArgs {
     /// when the car's lag is known (with either --robust).
     #[arg(long, value_name = "MS", default_value_t = 0.0)]
     pub model_actuator_lag: f64,
+    /// With --robust on: estimate each axle's grip and the actuator's lag
+    /// online from the state stream, and plan with the estimates.
+    #[arg(long, value_enum, default_value = "on")]
+    pub estimate: Toggle,
 }
 
 impl RobustArgs {
@@ -53,6 +58,9 @@ impl RobustArgs {
             Toggle::Off => RobustOptions::OFF,
         };
         options.actuator_lag_s = self.model_actuator_lag * 1e-3;
+        if self.estimate == Toggle::Off {
+            options.estimation = EstimatorOptions::OFF;
+        }
         Ok(options)
     }
 }

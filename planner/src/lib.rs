@@ -14,6 +14,7 @@
 pub mod audit;
 pub mod cli;
 pub mod error;
+pub mod estimate;
 pub mod ipopt;
 pub mod mpc;
 pub mod ocp;

@@ -14,13 +14,14 @@
 
 use std::time::{Duration, Instant};
 
-use cis_core::actuator::{ActuatorModel, LagStep};
+use cis_core::actuator::LagStep;
 use cis_core::rk4;
 use cis_core::state::{StateVector, SteeringRates};
 use cis_core::wire::CommandKind;
 use cis_core::{DrivableTube, TubeError};
 
 use crate::error::PlanError;
+use crate::estimate::{EstimatorOptions, PlantEstimator};
 use crate::ipopt::SolveStatus;
 use crate::plan::Plan;
 use crate::planner::Planner;
@@ -76,17 +77,19 @@ pub struct MpcController {
     last_recovery: Option<(Plan, u64)>,
     triggered: bool,
     deadline: Option<Duration>,
-    actuator: ActuatorTrack,
+    /// The commands' history, the actuator's replay and the estimates.
+    estimator: PlantEstimator,
 }
 
 impl MpcController {
     pub fn new(planner: Planner) -> Self {
         let options = planner.options();
-        let actuator = ActuatorTrack {
-            lag_s: options.robust.actuator_lag_s,
-            interval_s: options.horizon.interval_s(),
-            last: None,
-        };
+        let estimator = PlantEstimator::new(
+            options.robust.estimation,
+            options.params,
+            &options.horizon,
+            options.robust.actuator_lag_s,
+        );
         let deadline = options.max_solve_time;
         Self {
             planner,
@@ -95,15 +98,26 @@ impl MpcController {
             last_recovery: None,
             triggered: false,
             deadline,
-            actuator,
+            estimator,
         }
+    }
+
+    /// A measured state at the start of `cycle` (every cycle's, whatever
+    /// is planned from it): the estimator learns from it.
+    pub fn observe(&mut self, cycle: u64, measured: &StateVector) {
+        self.estimator.observe(cycle, measured);
+    }
+
+    /// The estimator (its estimates, for the audit).
+    pub fn estimator(&self) -> &PlantEstimator {
+        &self.estimator
     }
 
     /// Records a command sent for `cycle` that did not come from
     /// [`MpcController::cycle`] (a bridge or stale-input fallback), so that
     /// the modelled actuator follows what the car was told.
     pub fn commanded(&mut self, cycle: u64, rates: SteeringRates) {
-        self.actuator.record(cycle, rates);
+        self.estimator.record_command(cycle, rates);
     }
 
     /// Whether the manoeuvre has started (the first tube with the obstacle arrived).
@@ -117,7 +131,7 @@ impl MpcController {
         self.last_iterate = None;
         self.last_recovery = None;
         self.triggered = false;
-        self.actuator.last = None;
+        self.estimator.reset();
     }
 
     /// Forgets the verified plan and the cut iterate, keeping the trigger:
@@ -143,7 +157,7 @@ impl MpcController {
         let options = self.planner.options();
         let horizon = &options.horizon;
         let lag = LagStep::new(options.robust.actuator_lag_s, horizon.step_s());
-        let mut actual = self.actuator.rates_at_start_of(cycle);
+        let mut actual = self.estimator.actuator_rates_at(cycle);
         (0..horizon.steps_per_interval).fold(*state, |x, _| {
             let (mean, end) = lag.advance(&actual, rates);
             actual = end;
@@ -258,20 +272,24 @@ impl MpcController {
             failure: None,
         };
         if !self.triggered && !obstacle_present {
-            self.actuator.record(cycle, decision.rates);
+            self.estimator.record_command(cycle, decision.rates);
             return decision;
         }
         self.triggered = true;
         let started = Instant::now();
+        if self.planner.options().robust.estimation != EstimatorOptions::OFF {
+            let (params, lag_s) = (self.estimator.params(), self.estimator.lag_s());
+            self.planner.set_model(params, lag_s);
+        }
         self.planner
-            .set_actuator_rates(self.actuator.rates_at_start_of(cycle));
+            .set_actuator_rates(self.estimator.actuator_rates_at(cycle));
         let result = self.solve_strict(cycle, state, tube);
         self.last_iterate = None;
         match result {
             Ok(plan) => self.command_plan(&mut decision, plan, cycle),
             Err(error) => self.on_failure(&mut decision, error, cycle, state, tube, started),
         }
-        self.actuator.record(cycle, decision.rates);
+        self.estimator.record_command(cycle, decision.rates);
         decision
     }
 
@@ -472,36 +490,6 @@ fn shift_controls(plan: &Plan, age: usize) -> Vec<SteeringRates> {
     let mut guess = plan.controls[age..].to_vec();
     guess.resize(n, plan.controls[n - 1]);
     guess
-}
-
-/// The actual steering rates of a lagged actuator, tracked from the
-/// commands: the rates at the start of each cycle follow from the previous
-/// cycle's start and command by the same lag the plan models.
-#[derive(Debug, Clone, Copy)]
-struct ActuatorTrack {
-    lag_s: f64,
-    interval_s: f64,
-    /// The last commanded cycle, the rates at its start and its command.
-    last: Option<(u64, SteeringRates, SteeringRates)>,
-}
-
-impl ActuatorTrack {
-    fn rates_at_start_of(&self, cycle: u64) -> SteeringRates {
-        match self.last {
-            Some((from, start, _)) if from == cycle => start,
-            Some((from, start, command)) if from < cycle => ActuatorModel {
-                lag_s: self.lag_s,
-                start_rates: start,
-            }
-            .rates_after(&command, (cycle - from) as f64 * self.interval_s),
-            _ => [0.0, 0.0],
-        }
-    }
-
-    fn record(&mut self, cycle: u64, command: SteeringRates) {
-        let start = self.rates_at_start_of(cycle);
-        self.last = Some((cycle, start, command));
-    }
 }
 
 /// The plan in `slot` if it was made for the cycle before `cycle`.

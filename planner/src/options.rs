@@ -5,6 +5,8 @@ use std::time::Duration;
 use cis_core::{Horizon, SteeringLimits, VehicleParams, VerifierTolerances};
 use serde::{Deserialize, Serialize};
 
+use crate::estimate::EstimatorOptions;
+
 /// How the peak slip is minimised.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -61,6 +63,8 @@ pub struct RobustOptions {
     /// Time constant of the steering actuator's first-order lag that the
     /// prediction models, s (0: the seed's ideal actuator).
     pub actuator_lag_s: f64,
+    /// What the controller estimates online and plans with.
+    pub estimation: EstimatorOptions,
 }
 
 impl RobustOptions {
@@ -69,13 +73,15 @@ impl RobustOptions {
         tube_margin_m: 0.0,
         margin_growth_s: 0.0,
         actuator_lag_s: 0.0,
+        estimation: EstimatorOptions::OFF,
     };
 
     /// The closed-loop default, chosen by the robustness campaign (README).
     pub const CLOSED_LOOP: Self = Self {
-        tube_margin_m: 0.10,
+        tube_margin_m: 0.08,
         margin_growth_s: 0.5,
         actuator_lag_s: 0.0,
+        estimation: EstimatorOptions::ON,
     };
 
     /// The back-off at prediction time `t_s`, m.

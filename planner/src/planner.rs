@@ -172,6 +172,13 @@ impl Planner {
         })
     }
 
+    /// The model to plan with from now on: the vehicle (e.g. estimated
+    /// grip) and the actuator's lag.
+    pub fn set_model(&mut self, params: cis_core::VehicleParams, actuator_lag_s: f64) {
+        self.options.params = params;
+        self.options.robust.actuator_lag_s = actuator_lag_s;
+    }
+
     /// The actual steering rates at the next plan's start, for a modelled
     /// actuator lag (ignored without one).
     pub fn set_actuator_rates(&mut self, rates: SteeringRates) {

@@ -153,6 +153,7 @@ fn actuator_lag_and_tube_margin_keep_the_derivatives_exact() {
         tube_margin_m: 0.1,
         margin_growth_s: 0.5,
         actuator_lag_s: 0.05,
+        ..RobustOptions::OFF
     };
     for four_wheel in [false, true] {
         check(PlannerOptions {

@@ -160,6 +160,11 @@ impl Loop {
 
     fn run_cycle(&mut self, state: StateMsg) -> Result<(), String> {
         let taken_ns = monotonic_ns();
+        // Every measured cycle-start state feeds the estimator, whatever
+        // is then planned from it.
+        self.controller.observe(state.cycle, &state.state);
+        let estimator = self.controller.estimator();
+        let (friction, lag_s) = (estimator.friction(), estimator.lag_s());
         let span = tracing::info_span!(
             "cycle",
             cycle = state.cycle,
@@ -175,6 +180,10 @@ impl Loop {
             rejected_messages = self.rejected,
             // Cycles between the state and the command it gives.
             planned_ahead = u64::from(!self.lockstep),
+            // The model planned with (estimated online unless --estimate off).
+            model_mu_front = friction[0],
+            model_mu_rear = friction[1],
+            model_actuator_lag_ms = lag_s * 1e3,
         );
         let entered = span.enter();
         let take = tracing::info_span!("take").entered();
