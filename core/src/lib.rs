@@ -10,6 +10,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod actuator;
+pub mod body;
 pub mod horizon;
 pub mod lane;
 pub mod model;

@@ -12,6 +12,8 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod audit;
+pub mod campaign;
+pub mod closed_loop;
 pub mod error;
 pub mod ipopt;
 pub mod mpc;

@@ -1,0 +1,333 @@
+//! The campaign's summary: success rates per criterion (with 95 % Wilson
+//! intervals), peak-slip percentiles, the worst runs, and the success rate
+//! binned against friction and actuator lag.
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use super::RunRecord;
+
+/// A count out of the runs, with its rate and 95 % Wilson score interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Rate {
+    pub count: usize,
+    pub runs: usize,
+    pub rate: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+impl Rate {
+    pub fn new(count: usize, runs: usize) -> Self {
+        if runs == 0 {
+            return Self {
+                count,
+                runs,
+                rate: f64::NAN,
+                low: f64::NAN,
+                high: f64::NAN,
+            };
+        }
+        let (n, p, z) = (runs as f64, count as f64 / runs as f64, 1.96f64);
+        let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+        let half = z / (1.0 + z * z / n) * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+        Self {
+            count,
+            runs,
+            rate: p,
+            low: (centre - half).max(0.0),
+            high: (centre + half).min(1.0),
+        }
+    }
+}
+
+impl std::fmt::Display for Rate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}/{} ({:.1} %, 95 % CI {:.1}-{:.1} %)",
+            self.count,
+            self.runs,
+            100.0 * self.rate,
+            100.0 * self.low,
+            100.0 * self.high
+        )
+    }
+}
+
+/// Percentiles of one figure over the runs (nearest rank).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p90: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl Percentiles {
+    pub fn of(values: impl Iterator<Item = f64>) -> Self {
+        let mut v: Vec<f64> = values.collect();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            if v.is_empty() {
+                return f64::NAN;
+            }
+            let rank = (q * v.len() as f64).ceil() as usize;
+            v[rank.clamp(1, v.len()) - 1]
+        };
+        Self {
+            p50: at(0.5),
+            p90: at(0.9),
+            p99: at(0.99),
+            max: at(1.0),
+        }
+    }
+}
+
+/// Success rate in one bin of a plant parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Bin {
+    pub lo: f64,
+    pub hi: f64,
+    pub passed: Rate,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub runs: usize,
+    pub passed: Rate,
+    pub cg_inside_tube: Rate,
+    pub body_on_road: Rate,
+    pub body_clear_of_obstacle: Rate,
+    pub no_spin: Rate,
+    pub slip_within_limit: Rate,
+    /// Runs that needed the fallback at least once.
+    pub with_fallback: Rate,
+    pub peak_slip_deg: Percentiles,
+    pub worst_cg_outside_m: Percentiles,
+    pub min_body_road_clearance_m: f64,
+    pub min_body_obstacle_clearance_m: f64,
+    pub commands_plan: u64,
+    pub commands_shifted: u64,
+    pub commands_fallback: u64,
+    pub brake_requests: u64,
+    /// Indices of the worst runs, worst first (see [`severity_order`]).
+    pub worst: Vec<u64>,
+    pub by_mu: Vec<Bin>,
+    pub by_lag_ms: Vec<Bin>,
+}
+
+/// Worst first: failed runs before passed ones, then by the CG's distance
+/// outside the tube, then by the smaller body clearance, then by peak slip.
+pub fn severity_order(a: &RunRecord, b: &RunRecord) -> std::cmp::Ordering {
+    let body = |r: &RunRecord| {
+        r.metrics
+            .body_road_clearance_m
+            .min(r.metrics.body_obstacle_clearance_m)
+    };
+    a.passed
+        .cmp(&b.passed)
+        .then(
+            b.metrics
+                .worst_cg_outside_m
+                .total_cmp(&a.metrics.worst_cg_outside_m),
+        )
+        .then(body(a).total_cmp(&body(b)))
+        .then(
+            b.metrics
+                .peak_slip_deg()
+                .total_cmp(&a.metrics.peak_slip_deg()),
+        )
+        .then(a.index.cmp(&b.index))
+}
+
+/// Bins of the pass rate against `value`, `bins` equal bins over `[lo, hi]`
+/// (empty when the range is a point: the parameter did not vary).
+fn binned(
+    records: &[RunRecord],
+    (lo, hi): (f64, f64),
+    bins: usize,
+    value: impl Fn(&RunRecord) -> f64,
+) -> Vec<Bin> {
+    if !(hi > lo) || bins == 0 {
+        return Vec::new();
+    }
+    let width = (hi - lo) / bins as f64;
+    (0..bins)
+        .map(|k| {
+            let (b_lo, b_hi) = (lo + k as f64 * width, lo + (k + 1) as f64 * width);
+            let inside: Vec<&RunRecord> = records
+                .iter()
+                .filter(|r| {
+                    let v = value(r);
+                    v >= b_lo && (v < b_hi || (k + 1 == bins && v <= hi))
+                })
+                .collect();
+            let passed = inside.iter().filter(|r| r.passed).count();
+            Bin {
+                lo: b_lo,
+                hi: b_hi,
+                passed: Rate::new(passed, inside.len()),
+            }
+        })
+        .collect()
+}
+
+/// Bins used for the plots and tables.
+pub const MU_BINS: usize = 8;
+pub const LAG_BINS: usize = 5;
+
+impl Summary {
+    /// `mu_range` and `lag_range_s`: the distribution's ranges (the bins' span).
+    pub fn of(records: &[RunRecord], mu_range: (f64, f64), lag_range_s: (f64, f64)) -> Self {
+        let n = records.len();
+        let count =
+            |f: &dyn Fn(&RunRecord) -> bool| Rate::new(records.iter().filter(|r| f(r)).count(), n);
+        let mut sorted: Vec<&RunRecord> = records.iter().collect();
+        sorted.sort_by(|a, b| severity_order(a, b));
+        let total = |f: &dyn Fn(&RunRecord) -> u64| records.iter().map(f).sum::<u64>();
+        Self {
+            runs: n,
+            passed: count(&|r| r.passed),
+            cg_inside_tube: count(&|r| r.criteria.cg_inside_tube),
+            body_on_road: count(&|r| r.criteria.body_on_road),
+            body_clear_of_obstacle: count(&|r| r.criteria.body_clear_of_obstacle),
+            no_spin: count(&|r| r.criteria.no_spin),
+            slip_within_limit: count(&|r| r.criteria.slip_within_limit),
+            with_fallback: count(&|r| r.metrics.commands.fallback > 0),
+            peak_slip_deg: Percentiles::of(records.iter().map(|r| r.metrics.peak_slip_deg())),
+            worst_cg_outside_m: Percentiles::of(
+                records.iter().map(|r| r.metrics.worst_cg_outside_m),
+            ),
+            min_body_road_clearance_m: records
+                .iter()
+                .map(|r| r.metrics.body_road_clearance_m)
+                .fold(f64::INFINITY, f64::min),
+            min_body_obstacle_clearance_m: records
+                .iter()
+                .map(|r| r.metrics.body_obstacle_clearance_m)
+                .fold(f64::INFINITY, f64::min),
+            commands_plan: total(&|r| r.metrics.commands.plan),
+            commands_shifted: total(&|r| r.metrics.commands.shifted),
+            commands_fallback: total(&|r| r.metrics.commands.fallback),
+            brake_requests: total(&|r| r.metrics.commands.brake_requests),
+            worst: sorted.iter().take(5).map(|r| r.index).collect(),
+            by_mu: binned(records, mu_range, MU_BINS, |r| r.plant.friction_mu),
+            by_lag_ms: binned(
+                records,
+                (lag_range_s.0 * 1e3, lag_range_s.1 * 1e3),
+                LAG_BINS,
+                |r| r.plant.lag_s * 1e3,
+            ),
+        }
+    }
+
+    /// The summary as Markdown (also what the CLI prints).
+    pub fn markdown(&self, records: &[RunRecord], heading: &str) -> String {
+        let mut out = String::new();
+        let _ = writeln!(out, "# {heading}\n");
+        let _ = writeln!(out, "| criterion | runs meeting it |\n|---|---|");
+        for (name, rate) in [
+            ("**pass** (all four below)", self.passed),
+            ("CG inside the squeezed tube (1 cm)", self.cg_inside_tube),
+            ("body inside the painted road", self.body_on_road),
+            ("body off the obstacle", self.body_clear_of_obstacle),
+            ("no spin", self.no_spin),
+            ("peak slip <= 8 deg (reported only)", self.slip_within_limit),
+            ("needed the fallback (reported only)", self.with_fallback),
+        ] {
+            let _ = writeln!(out, "| {name} | {rate} |");
+        }
+        let (s, c) = (&self.peak_slip_deg, &self.worst_cg_outside_m);
+        let _ = writeln!(
+            out,
+            "\n| figure | p50 | p90 | p99 | max |\n|---|---|---|---|---|\n| peak slip, deg | {:.3} | {:.3} | {:.3} | {:.3} |\n| worst CG distance outside the tube, m | {:.4} | {:.4} | {:.4} | {:.4} |",
+            s.p50, s.p90, s.p99, s.max, c.p50, c.p90, c.p99, c.max
+        );
+        let _ = writeln!(
+            out,
+            "\nSmallest body clearance: road edges {:.3} m, obstacle {:.3} m (negative = overlap).\nCommands: {} plan, {} shifted, {} fallback; {} brake requests.",
+            self.min_body_road_clearance_m,
+            self.min_body_obstacle_clearance_m,
+            self.commands_plan,
+            self.commands_shifted,
+            self.commands_fallback,
+            self.brake_requests
+        );
+        for (title, bins, unit) in [
+            ("friction mu", &self.by_mu, ""),
+            ("actuator lag", &self.by_lag_ms, " ms"),
+        ] {
+            if bins.is_empty() {
+                continue;
+            }
+            let _ = writeln!(out, "\n| {title} | pass |\n|---|---|");
+            for bin in bins.iter() {
+                let _ = writeln!(
+                    out,
+                    "| {:.3}-{:.3}{unit} | {} |",
+                    bin.lo, bin.hi, bin.passed
+                );
+            }
+        }
+        let _ = writeln!(
+            out,
+            "\n## Worst runs\n\n| run | verdict | mu | lag, ms | peak slip, deg | CG outside, m | body-road, m | body-obstacle, m | spin | plan/shifted/fallback |\n|---|---|---|---|---|---|---|---|---|---|"
+        );
+        for &index in &self.worst {
+            let Some(r) = records.iter().find(|r| r.index == index) else {
+                continue;
+            };
+            let m = &r.metrics;
+            let _ = writeln!(
+                out,
+                "| {} | {} | {:.3} | {:.1} | {:.3} | {:.4} | {:.3} | {:.3} | {} | {}/{}/{} |",
+                r.index,
+                if r.passed { "pass" } else { "FAIL" },
+                r.plant.friction_mu,
+                r.plant.lag_s * 1e3,
+                m.peak_slip_deg(),
+                m.worst_cg_outside_m,
+                m.body_road_clearance_m,
+                m.body_obstacle_clearance_m,
+                if m.spin { "yes" } else { "no" },
+                m.commands.plan,
+                m.commands.shifted,
+                m.commands.fallback
+            );
+        }
+        let failures: Vec<&RunRecord> = records.iter().filter(|r| !r.passed).collect();
+        if !failures.is_empty() {
+            let _ = writeln!(out, "\n## Replay the failures\n");
+            for r in failures {
+                let _ = writeln!(out, "    {}", r.replay);
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_interval_brackets_the_rate() {
+        let all = Rate::new(1000, 1000);
+        assert_eq!(all.rate, 1.0);
+        assert!(
+            all.low > 0.995 && all.low < 0.9965 && all.high == 1.0,
+            "{all:?}"
+        );
+        let half = Rate::new(50, 100);
+        assert!((half.low - 0.4038).abs() < 1e-3 && (half.high - 0.5962).abs() < 1e-3);
+    }
+
+    #[test]
+    fn percentiles_are_nearest_rank() {
+        let p = Percentiles::of((1..=100).map(f64::from));
+        assert_eq!((p.p50, p.p90, p.p99, p.max), (50.0, 90.0, 99.0, 100.0));
+        assert!(Percentiles::of(std::iter::empty()).p50.is_nan());
+    }
+}

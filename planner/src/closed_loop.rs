@@ -1,0 +1,173 @@
+//! The closed loop in one process, in lockstep, for the campaign: the same
+//! order as the three processes of `vehicle-sim --lockstep`,
+//! `perception-stub` and `planner --lockstep`, and the same
+//! [`MpcController`]. Each 100 ms cycle:
+//! 1. the sim has published its measured cycle-start state (it publishes
+//!    one every 10 ms step; the sensor sees every one, so its noise and
+//!    delay follow the same publications as in the process);
+//! 2. perception gives the cycle's tube (for the sim time of that state);
+//! 3. the planner runs [`MpcController::cycle`] for that cycle from the
+//!    measured state;
+//! 4. the sim applies the command and advances 10 steps of 10 ms.
+//!
+//! The planner process also plans the cycle-start state the sim publishes
+//! last, whose command nobody applies; this loop skips it.
+
+use std::time::Duration;
+
+use cis_core::state::{StateVector, SteeringRates};
+use cis_core::wire::CommandKind;
+use cis_core::DrivableTube;
+
+use crate::campaign::metrics::CommandCounts;
+use crate::mpc::MpcController;
+use crate::{Plan, PlanError, Planner, PlannerOptions, SolverKind};
+
+/// The options of the `planner` process that shape its commands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig {
+    pub four_wheel: bool,
+    pub solver: SolverKind,
+    /// Bound on each solve (the lockstep planner has none by default).
+    pub deadline: Option<Duration>,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            four_wheel: false,
+            solver: SolverKind::Sqp,
+            deadline: None,
+        }
+    }
+}
+
+impl ControllerConfig {
+    /// The controller the `planner` process runs with these options: the one
+    /// place it is built, for the process and the campaign alike.
+    pub fn build(&self) -> Result<MpcController, PlanError> {
+        let options = PlannerOptions {
+            four_wheel: self.four_wheel,
+            solver: self.solver,
+            max_solve_time: self.deadline,
+            ..PlannerOptions::default()
+        };
+        Ok(MpcController::new(Planner::new(options)?))
+    }
+}
+
+/// The simulated car as the loop drives it (`cis_core::plant::Plant`).
+pub trait Car {
+    fn state(&self) -> &StateVector;
+    /// Steering rates from now on, rad/s.
+    fn command(&mut self, rates: SteeringRates);
+    fn advance(&mut self, duration_s: f64);
+}
+
+/// What perception publishes for one cycle: the tube and whether it holds the obstacle.
+pub struct Perceived {
+    pub tube: DrivableTube,
+    pub obstacle_present: bool,
+}
+
+/// The sim's 10 ms publication period and the steps in a 100 ms cycle.
+pub const STEP_S: f64 = 0.01;
+pub const STEPS_PER_CYCLE: u64 = 10;
+
+/// One cycle as the planner saw and decided it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleRecord {
+    pub cycle: u64,
+    pub measured: StateVector,
+    pub kind: CommandKind,
+    pub rates: SteeringRates,
+    pub brake_request: bool,
+    pub status: String,
+}
+
+/// A run: the true state at every 10 ms step (the sim's samples) and the cycles.
+#[derive(Debug, Clone, Default)]
+pub struct LoopTrace {
+    pub true_states: Vec<StateVector>,
+    pub cycles: Vec<CycleRecord>,
+    /// The first verified plan (for plots: planned against actual).
+    pub first_plan: Option<Plan>,
+}
+
+impl LoopTrace {
+    /// The applied commands by kind, and the brake requests.
+    pub fn command_counts(&self) -> CommandCounts {
+        let mut counts = CommandCounts::default();
+        for c in &self.cycles {
+            match c.kind {
+                CommandKind::Plan => counts.plan += 1,
+                CommandKind::Shifted => counts.shifted += 1,
+                CommandKind::Fallback => counts.fallback += 1,
+                CommandKind::Cruise => counts.cruise += 1,
+            }
+            counts.brake_requests += u64::from(c.brake_request);
+        }
+        counts
+    }
+}
+
+/// The loop's parts: the car, the sensor (called at every publication with
+/// the step index and the true state, returns the measured state) and
+/// perception (called once per cycle with the cycle and its sim time).
+pub struct LoopParts<'a> {
+    pub car: &'a mut dyn Car,
+    pub sensor: &'a mut dyn FnMut(u64, &StateVector) -> StateVector,
+    pub perception: &'a mut dyn FnMut(u64, f64) -> Perceived,
+}
+
+/// Runs `duration_s` of simulated time (as `vehicle-sim --run`), each
+/// solve bounded by `deadline` (as the planner process sets it per cycle).
+pub fn run(
+    controller: &mut MpcController,
+    deadline: Option<Duration>,
+    parts: LoopParts<'_>,
+    duration_s: f64,
+) -> LoopTrace {
+    let LoopParts {
+        car,
+        sensor,
+        perception,
+    } = parts;
+    let run_steps = (duration_s / STEP_S).round() as u64;
+    let mut trace = LoopTrace::default();
+    let mut step = 0u64;
+    trace.true_states.push(*car.state());
+    let mut measured = sensor(step, car.state());
+    while step < run_steps {
+        let cycle = step / STEPS_PER_CYCLE;
+        let sim_time_s = (step * 10_000_000) as f64 * 1e-9;
+        let seen = perception(cycle, sim_time_s);
+        controller.set_deadline(deadline);
+        let decision = controller.cycle(cycle, &measured, &seen.tube, seen.obstacle_present);
+        car.command(decision.rates);
+        if trace.first_plan.is_none() {
+            trace.first_plan.clone_from(&decision.plan);
+        }
+        trace.cycles.push(CycleRecord {
+            cycle,
+            measured,
+            kind: decision.kind,
+            rates: decision.rates,
+            brake_request: decision.brake_request,
+            status: decision.status,
+        });
+        for _ in 0..STEPS_PER_CYCLE {
+            car.advance(STEP_S);
+            step += 1;
+            trace.true_states.push(*car.state());
+            let published = sensor(step, car.state());
+            if step % STEPS_PER_CYCLE == 0 {
+                measured = published;
+            }
+            if step >= run_steps {
+                break;
+            }
+        }
+    }
+    trace
+}
