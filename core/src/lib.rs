@@ -14,6 +14,7 @@ pub mod horizon;
 pub mod lane;
 pub mod model;
 pub mod params;
+pub mod plant;
 pub mod rk4;
 pub mod road;
 pub mod state;

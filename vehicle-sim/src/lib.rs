@@ -1,7 +1,7 @@
-//! The vehicle simulator's library: the plant, free of any transport.
+//! The vehicle simulator's library, free of any transport (the plant itself is
+//! `cis_core::plant`, shared with in-process loops).
 
 // Index loops mirror the per-axis notation of the numerics.
 #![allow(clippy::needless_range_loop)]
 
-pub mod plant;
 pub mod schedule;

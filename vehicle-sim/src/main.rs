@@ -9,13 +9,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use cis_core::plant::{Plant, PlantSettings};
 use cis_core::steady::steady_cornering;
 use cis_core::wire::{CommandKind, CommandMsg, StateMsg, TubeMsg};
 use cis_core::{DrivableTube, VehicleParams};
 use cis_transport::{monotonic_ns, services, Receiver, Sender};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
-use vehicle_sim::plant::{Plant, PlantSettings};
 use vehicle_sim::schedule::{Arrival, CommandSchedule};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]

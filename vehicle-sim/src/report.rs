@@ -5,10 +5,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use cis_core::model::slip_angles_rad;
+use cis_core::plant::{PlantCounters, PlantSettings};
 use cis_core::verify::{check_trajectory, VerifierSetup};
 use cis_core::{DrivableTube, Horizon, VehicleParams, VerifierTolerances};
 use serde_json::json;
-use vehicle_sim::plant::{PlantCounters, PlantSettings};
 
 use crate::Sample;
 

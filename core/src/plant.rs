@@ -3,9 +3,9 @@
 //! the steering limits, with optional plant–model mismatch (friction, mass,
 //! a first-order steering-actuator lag).
 
-use cis_core::rk4;
-use cis_core::state::{StateVector, SteeringRates, DELTA_F, DELTA_R};
-use cis_core::{SteeringLimits, VehicleParams};
+use crate::rk4;
+use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R};
+use crate::{SteeringLimits, VehicleParams};
 
 /// Plant settings; the defaults equal the planner's model.
 #[derive(Debug, Clone, PartialEq)]
@@ -157,7 +157,7 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cis_core::steady::steady_cornering;
+    use crate::steady::steady_cornering;
 
     fn cornering() -> StateVector {
         steady_cornering(&VehicleParams::default(), 35.0, -1.0 / 500.0)
