@@ -134,3 +134,38 @@ impl Default for SteeringLimits {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn with_mass_scales_the_axle_loads_at_the_same_cg() {
+        let nominal = VehicleParams::default();
+        let heavy = nominal.with_mass(2279.3);
+        assert_eq!(heavy.mass_kg, 2279.3);
+        let total = heavy.front_axle_load_kg + heavy.rear_axle_load_kg;
+        assert!((total - 2279.3).abs() < 1e-9, "loads sum to {total}");
+        let share = |p: &VehicleParams| p.front_axle_load_kg / p.rear_axle_load_kg;
+        assert!((share(&heavy) - share(&nominal)).abs() < 1e-12);
+        assert_eq!(heavy.yaw_inertia_kg_m2, nominal.yaw_inertia_kg_m2);
+    }
+
+    #[test]
+    fn with_cg_shift_moves_load_forward_at_the_same_wheelbase() {
+        let nominal = VehicleParams::default();
+        let shifted = nominal.with_cg_shift(0.1);
+        assert!((shifted.front_axle_m - 1.46).abs() < 1e-12);
+        assert!((shifted.rear_axle_m - 1.74).abs() < 1e-12);
+        let total = shifted.front_axle_load_kg + shifted.rear_axle_load_kg;
+        assert!((total - 1982.0).abs() < 1e-9);
+        // Static moment balance about the CG.
+        let moment = shifted.front_axle_load_kg * shifted.front_axle_m
+            - shifted.rear_axle_load_kg * shifted.rear_axle_m;
+        assert!(moment.abs() < 1e-9, "moment {moment}");
+        assert!(shifted.front_axle_load_kg > nominal.front_axle_load_kg);
+        // No shift keeps the balance the loads already have, within Table I's rounding.
+        let same = nominal.with_cg_shift(0.0);
+        assert!((same.front_axle_load_kg - nominal.front_axle_load_kg).abs() < 5.0);
+    }
+}

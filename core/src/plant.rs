@@ -1,21 +1,53 @@
 //! The simulated car: the shared 3-DoF model integrated by RK4 at 1 ms,
-//! driven by the latest steering-rate command as a zero-order hold within
-//! the steering limits, with optional plant–model mismatch (friction, mass,
-//! a first-order steering-actuator lag).
+//! driven by the latest steering-rate command as a zero-order hold, with
+//! the plant–model mismatches that matter: the true vehicle's parameters
+//! (per-axle tires, mass, yaw inertia, CG), and a steering actuator with a
+//! first-order lag, its own rate limit and an angle offset (bias). Both the
+//! `vehicle-sim` process and in-process closed loops run this plant.
 
+use serde::{Deserialize, Serialize};
+
+use crate::actuator::LagStep;
 use crate::rk4;
 use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R};
 use crate::{SteeringLimits, VehicleParams};
 
+/// The steering actuator of the plant, per axle `[front, rear]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorSettings {
+    /// Time constant of the first-order lag from the commanded to the
+    /// actual steering rate, s; 0 = ideal.
+    pub lag_s: f64,
+    /// The actuator's own rate limit, rad/s: commands beyond it are clamped
+    /// (counted). The default is the planner's steering limits.
+    pub rate_limit_rad_s: [f64; 2],
+    /// Steering offset, rad: the wheels point `bias_rad` away from what the
+    /// steering sensor reports (the state's steering angles are the wheels';
+    /// [`Plant::sensed_state`] is what the sensor reads).
+    pub bias_rad: [f64; 2],
+}
+
+impl Default for ActuatorSettings {
+    fn default() -> Self {
+        let limits = SteeringLimits::default();
+        Self {
+            lag_s: 0.0,
+            rate_limit_rad_s: [limits.front_rate_max_rad_s, limits.rear_rate_max_rad_s],
+            bias_rad: [0.0, 0.0],
+        }
+    }
+}
+
 /// Plant settings; the defaults equal the planner's model.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantSettings {
+    /// The true vehicle.
     pub params: VehicleParams,
+    /// Steering angle limits (the steering rack's stops, on the sensed angle).
     pub limits: SteeringLimits,
+    pub actuator: ActuatorSettings,
     /// RK4 step, s.
     pub step_s: f64,
-    /// Time constant of the steering actuator (first-order lag on the rate), s; 0 = ideal.
-    pub actuator_lag_s: f64,
     /// A command older than this is stale: the plant holds the steering angles.
     pub command_timeout_s: f64,
     /// Front-only steering locks the rear wheels.
@@ -27,8 +59,8 @@ impl Default for PlantSettings {
         Self {
             params: VehicleParams::default(),
             limits: SteeringLimits::default(),
+            actuator: ActuatorSettings::default(),
             step_s: 1e-3,
-            actuator_lag_s: 0.0,
             command_timeout_s: 0.2,
             four_wheel: false,
         }
@@ -36,7 +68,7 @@ impl Default for PlantSettings {
 }
 
 /// Counters of what the plant had to correct.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlantCounters {
     /// Commands with a rate beyond the rate limit (clamped).
     pub clamped_rates: u64,
@@ -49,6 +81,7 @@ pub struct PlantCounters {
 #[derive(Debug, Clone)]
 pub struct Plant {
     settings: PlantSettings,
+    lag: LagStep,
     state: StateVector,
     time_s: f64,
     commanded: SteeringRates,
@@ -58,8 +91,11 @@ pub struct Plant {
 }
 
 impl Plant {
+    /// A plant at `initial_state`, the true state (its steering angles are
+    /// the wheels', so with a bias the sensor reads them offset).
     pub fn new(settings: PlantSettings, initial_state: StateVector) -> Self {
         Self {
+            lag: LagStep::new(settings.actuator.lag_s, settings.step_s),
             settings,
             state: initial_state,
             time_s: 0.0,
@@ -70,8 +106,28 @@ impl Plant {
         }
     }
 
+    pub fn settings(&self) -> &PlantSettings {
+        &self.settings
+    }
+
+    /// The true state: what the sim's verdict judges.
     pub fn state(&self) -> &StateVector {
         &self.state
+    }
+
+    /// The true state with the steering angles the steering sensor reads
+    /// (the wheels' angles less the bias): what a sensor measures.
+    pub fn sensed_state(&self) -> StateVector {
+        let mut sensed = self.state;
+        sensed[DELTA_F] -= self.settings.actuator.bias_rad[0];
+        sensed[DELTA_R] -= self.settings.actuator.bias_rad[1];
+        sensed
+    }
+
+    /// The actuator's actual steering rates now, rad/s (the commanded ones
+    /// through the lag; equal to the command without lag).
+    pub fn actual_rates(&self) -> SteeringRates {
+        self.actual_rates
     }
 
     pub fn time_s(&self) -> f64 {
@@ -85,18 +141,19 @@ impl Plant {
             .is_some_and(|t| self.time_s - t > self.settings.command_timeout_s + 1e-9)
     }
 
-    /// Applies a steering-rate command from now on, clamped to the rate
-    /// limits (counted). Non-finite commands are ignored and counted.
+    /// Applies a steering-rate command from now on, clamped to the
+    /// actuator's rate limits (counted). Non-finite commands are ignored and
+    /// counted.
     pub fn command(&mut self, rates: SteeringRates) {
         if !(rates[0].is_finite() && rates[1].is_finite()) {
             self.counters.rejected_commands += 1;
             return;
         }
-        let limits = &self.settings.limits;
+        let rate_limit = self.settings.actuator.rate_limit_rad_s;
         let maxima = [
-            limits.front_rate_max_rad_s,
+            rate_limit[0],
             if self.settings.four_wheel {
-                limits.rear_rate_max_rad_s
+                rate_limit[1]
             } else {
                 0.0
             },
@@ -129,26 +186,25 @@ impl Plant {
         } else {
             self.commanded
         };
-        let lag = self.settings.actuator_lag_s;
-        for axis in 0..2 {
-            self.actual_rates[axis] = if lag > 0.0 {
-                self.actual_rates[axis]
-                    + (target[axis] - self.actual_rates[axis]) * (h / lag).min(1.0)
-            } else {
-                target[axis]
-            };
-        }
-        // Stop the steering at its angle limits.
+        // The step's mean actual rate moves the angle; the end rate is the
+        // actuator's state for the next step.
+        let (mut rates, mut end_rates) = self.lag.advance(&self.actual_rates, &target);
+        // Stop the steering at its angle limits (the rack's, on the sensed angle).
         let limits = &self.settings.limits;
         let maxima = [limits.front_max_rad, limits.rear_max_rad];
-        let mut rates = self.actual_rates;
+        let bias = self.settings.actuator.bias_rad;
         for (axis, index) in [DELTA_F, DELTA_R].into_iter().enumerate() {
-            let next = self.state[index] + rates[axis] * h;
+            let next = self.state[index] - bias[axis] + rates[axis] * h;
             if next.abs() > maxima[axis] {
-                rates[axis] = (maxima[axis].copysign(next) - self.state[index]) / h;
+                rates[axis] = (maxima[axis].copysign(next) + bias[axis] - self.state[index]) / h;
+                // At the stop the rack does not move on outwards.
+                if end_rates[axis] * next > 0.0 {
+                    end_rates[axis] = 0.0;
+                }
                 self.counters.angle_limited_steps += 1;
             }
         }
+        self.actual_rates = end_rates;
         self.state = rk4::step(&self.settings.params, &self.state, &rates, h);
         self.time_s += h;
     }
@@ -206,5 +262,101 @@ mod tests {
         assert!(plant.command_stale());
         // 0.2 s of the rate, then the angle is held (within one step of the timeout).
         assert!((plant.state()[DELTA_F] - held).abs() < 0.1 * 2e-3);
+    }
+
+    fn with_actuator(actuator: ActuatorSettings) -> PlantSettings {
+        PlantSettings {
+            actuator,
+            ..PlantSettings::default()
+        }
+    }
+
+    #[test]
+    fn the_lag_follows_the_exact_discretisation() {
+        let lag_s = 0.05;
+        let settings = with_actuator(ActuatorSettings {
+            lag_s,
+            ..ActuatorSettings::default()
+        });
+        let mut plant = Plant::new(settings, cornering());
+        let command = [0.5, 0.0];
+        plant.command(command);
+        plant.advance(0.03);
+        // The same 30 steps of LagStep by hand: the rate and the angle moved.
+        let step = LagStep::new(lag_s, 1e-3);
+        let (mut rate, mut angle) = ([0.0, 0.0], cornering()[DELTA_F]);
+        for _ in 0..30 {
+            let (mean, end) = step.advance(&rate, &command);
+            angle += mean[0] * 1e-3;
+            rate = end;
+        }
+        assert_eq!(plant.actual_rates(), rate);
+        assert!((plant.state()[DELTA_F] - angle).abs() < 1e-12);
+        // After 30 ms of a 50 ms lag the rate is 1 - exp(-0.6) of the command.
+        let expected = 0.5 * (1.0 - (-0.6f64).exp());
+        assert!((plant.actual_rates()[0] - expected).abs() < 1e-12);
+        // And the lagged car lags an ideal one.
+        let mut ideal = Plant::new(PlantSettings::default(), cornering());
+        ideal.command(command);
+        ideal.advance(0.03);
+        assert!(ideal.state()[DELTA_F] - plant.state()[DELTA_F] > 0.005);
+    }
+
+    #[test]
+    fn a_bias_turns_the_wheels_away_from_the_sensor() {
+        let bias = 0.2f64.to_radians();
+        let settings = with_actuator(ActuatorSettings {
+            bias_rad: [bias, 0.0],
+            ..ActuatorSettings::default()
+        });
+        // The same wheel angles: the sensor reads them less the bias.
+        let mut plant = Plant::new(settings, cornering());
+        assert_eq!(plant.sensed_state()[DELTA_F], cornering()[DELTA_F] - bias);
+        assert_eq!(plant.sensed_state()[..DELTA_F], cornering()[..DELTA_F]);
+        // The rack stops on the sensed angle: the wheels go bias beyond it.
+        for _ in 0..10 {
+            plant.command([1.0, 0.0]);
+            plant.advance(0.1);
+        }
+        let stop = SteeringLimits::default().front_max_rad;
+        assert!((plant.sensed_state()[DELTA_F] - stop).abs() < 1e-12);
+        assert!((plant.state()[DELTA_F] - (stop + bias)).abs() < 1e-12);
+        assert!(plant.counters.angle_limited_steps > 0);
+    }
+
+    #[test]
+    fn the_actuator_has_its_own_rate_limit() {
+        let slow = 20f64.to_radians();
+        let settings = with_actuator(ActuatorSettings {
+            rate_limit_rad_s: [slow, 0.0],
+            ..ActuatorSettings::default()
+        });
+        let mut plant = Plant::new(settings, cornering());
+        // 30 deg/s is within the planner's limits but beyond this actuator's.
+        plant.command([30f64.to_radians(), 0.0]);
+        assert_eq!(plant.counters.clamped_rates, 1);
+        plant.advance(0.1);
+        let expected = cornering()[DELTA_F] + 0.1 * slow;
+        assert!((plant.state()[DELTA_F] - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_true_vehicle_with_less_grip_leaves_the_model() {
+        // The same controls on a plant at mu 0.6 with 15 % more mass.
+        let params = VehicleParams::default()
+            .with_friction(0.6)
+            .with_mass(1982.0 * 1.15);
+        let settings = PlantSettings {
+            params,
+            ..PlantSettings::default()
+        };
+        let mut plant = Plant::new(settings, cornering());
+        let mut nominal = Plant::new(PlantSettings::default(), cornering());
+        for p in [&mut plant, &mut nominal] {
+            p.command([0.1, 0.0]);
+            p.advance(1.0);
+        }
+        let gap = (plant.state()[1] - nominal.state()[1]).abs();
+        assert!(gap > 0.05, "mismatch moved the car by only {gap} m");
     }
 }

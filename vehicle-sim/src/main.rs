@@ -302,12 +302,13 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let initial = steady_cornering(&model, args.speed, curvature)
         .map_err(|e| e.to_string())?
         .state_at_origin(args.speed);
-    let mut params = model;
-    params = params.with_friction(args.mu);
-    params.mass_kg = args.mass;
+    let params = model.with_friction(args.mu).with_mass(args.mass);
     let settings = PlantSettings {
         params,
-        actuator_lag_s: args.actuator_lag * 1e-3,
+        actuator: cis_core::plant::ActuatorSettings {
+            lag_s: args.actuator_lag * 1e-3,
+            ..Default::default()
+        },
         command_timeout_s: args.command_timeout * 1e-3,
         four_wheel: args.four_wheel,
         ..PlantSettings::default()

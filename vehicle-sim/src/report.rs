@@ -101,7 +101,7 @@ pub fn finish(
         "stale_command_s": stale_command_s,
         "rejected_messages": rejected_messages,
         "dropped_sequences": dropped_sequences,
-        "plant": { "mu": settings.params.front_tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator_lag_s },
+        "plant": { "mu": settings.params.front_tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator.lag_s },
         "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
