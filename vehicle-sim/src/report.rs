@@ -5,10 +5,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use cis_core::model::slip_angles_rad;
+use cis_core::plant::{PlantCounters, PlantSettings};
 use cis_core::verify::{check_trajectory, VerifierSetup};
 use cis_core::{DrivableTube, Horizon, VehicleParams, VerifierTolerances};
 use serde_json::json;
-use vehicle_sim::plant::{PlantCounters, PlantSettings};
 
 use crate::Sample;
 
@@ -101,7 +101,7 @@ pub fn finish(
         "stale_command_s": stale_command_s,
         "rejected_messages": rejected_messages,
         "dropped_sequences": dropped_sequences,
-        "plant": { "mu": settings.params.front_tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator_lag_s },
+        "plant": { "mu": settings.params.front_tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator.lag_s },
         "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
