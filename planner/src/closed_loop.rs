@@ -58,7 +58,10 @@ impl ControllerConfig {
 
 /// The simulated car as the loop drives it (`cis_core::plant::Plant`).
 pub trait Car {
+    /// The true state.
     fn state(&self) -> &StateVector;
+    /// What the sensors see: the true state with the steering sensor's angles.
+    fn sensed_state(&self) -> StateVector;
     /// Steering rates from now on, rad/s.
     fn command(&mut self, rates: SteeringRates);
     fn advance(&mut self, duration_s: f64);
@@ -112,7 +115,7 @@ impl LoopTrace {
 }
 
 /// The loop's parts: the car, the sensor (called at every publication with
-/// the step index and the true state, returns the measured state) and
+/// the step index and the sensed state, returns the measured state) and
 /// perception (called once per cycle with the cycle and its sim time).
 pub struct LoopParts<'a> {
     pub car: &'a mut dyn Car,
@@ -137,7 +140,7 @@ pub fn run(
     let mut trace = LoopTrace::default();
     let mut step = 0u64;
     trace.true_states.push(*car.state());
-    let mut measured = sensor(step, car.state());
+    let mut measured = sensor(step, &car.sensed_state());
     while step < run_steps {
         let cycle = step / STEPS_PER_CYCLE;
         let sim_time_s = (step * 10_000_000) as f64 * 1e-9;
@@ -160,7 +163,7 @@ pub fn run(
             car.advance(STEP_S);
             step += 1;
             trace.true_states.push(*car.state());
-            let published = sensor(step, car.state());
+            let published = sensor(step, &car.sensed_state());
             if step % STEPS_PER_CYCLE == 0 {
                 measured = published;
             }

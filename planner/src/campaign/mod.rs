@@ -3,6 +3,7 @@
 
 pub mod distribution;
 pub mod metrics;
+pub mod run;
 pub mod summary;
 
 use serde::{Deserialize, Serialize};

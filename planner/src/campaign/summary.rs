@@ -44,6 +44,9 @@ impl Rate {
 
 impl std::fmt::Display for Rate {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.runs == 0 {
+            return f.write_str("0/0 (no runs)");
+        }
         write!(
             f,
             "{}/{} ({:.1} %, 95 % CI {:.1}-{:.1} %)",

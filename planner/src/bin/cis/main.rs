@@ -1,5 +1,9 @@
 //! `cis`: command-line front end of the collision-imminent steering planner.
 
+mod campaign_cmd;
+mod campaign_plant;
+mod campaign_plot;
+mod campaign_replay;
 mod plan_cmd;
 mod plot;
 mod report;
@@ -19,6 +23,8 @@ struct Cli {
 enum Command {
     /// Plan one 3-second lane change around the obstacle and verify it.
     Plan(plan_cmd::PlanArgs),
+    /// Monte Carlo robustness campaign: seeded closed loops over a plant distribution.
+    Campaign(campaign_cmd::CampaignArgs),
     /// Summarise a planner audit file: p50/p90/p99/max per stage and per hop, deadline misses.
     Audit(AuditArgs),
 }
@@ -70,5 +76,6 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Audit(args) => audit(&args),
+        Command::Campaign(args) => campaign_cmd::run(&args),
     }
 }
