@@ -11,6 +11,7 @@
 
 pub mod actuator;
 pub mod horizon;
+pub mod jitter;
 pub mod lane;
 pub mod model;
 pub mod params;
