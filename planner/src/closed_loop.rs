@@ -86,6 +86,8 @@ pub struct CycleRecord {
     pub rates: SteeringRates,
     pub brake_request: bool,
     pub status: String,
+    /// Why the cycle has no verified plan of its own.
+    pub failure: Option<String>,
 }
 
 /// A run: the true state at every 10 ms step (the sim's samples) and the cycles.
@@ -158,6 +160,7 @@ pub fn run(
             rates: decision.rates,
             brake_request: decision.brake_request,
             status: decision.status,
+            failure: decision.failure,
         });
         for _ in 0..STEPS_PER_CYCLE {
             car.advance(STEP_S);

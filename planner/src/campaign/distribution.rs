@@ -13,6 +13,8 @@ use serde::de::{self, MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
 use toml::Spanned;
 
+use cis_core::jitter::{MAX_EDGE_SIGMA_M, MAX_OBSTACLE_SIGMA_M};
+use cis_core::sensor::MAX_DELAY_S;
 use cis_core::VehicleParams;
 
 /// How one parameter varies from run to run.
@@ -370,14 +372,14 @@ impl Distribution {
                 20.0,
             ),
             spec("sensor.steering_deg", &s.steering_deg, 0.0, 0.0, false, 5.0),
-            spec("sensor.delay_s", &s.delay_s, 0.0, 0.0, false, 1.0),
+            spec("sensor.delay_s", &s.delay_s, 0.0, 0.0, false, MAX_DELAY_S),
             spec(
                 "perception.tube_jitter_m",
                 &p.tube_jitter_m,
                 0.0,
                 0.0,
                 false,
-                1.0,
+                MAX_EDGE_SIGMA_M,
             ),
             spec(
                 "perception.obstacle_jitter_m",
@@ -385,7 +387,7 @@ impl Distribution {
                 0.0,
                 0.0,
                 false,
-                5.0,
+                MAX_OBSTACLE_SIGMA_M,
             ),
         ]
     }

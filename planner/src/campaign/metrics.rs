@@ -48,6 +48,8 @@ pub struct RunMetrics {
     pub peak_heading_error_deg: f64,
     pub spin: bool,
     pub commands: CommandCounts,
+    /// Cycles whose jittered tube was invalid (the exact one was used).
+    pub rejected_jitter: u64,
 }
 
 /// The pass criteria, each counted in the summary.
@@ -105,6 +107,7 @@ pub fn judge(
         peak_heading_error_deg: 0.0,
         spin: false,
         commands,
+        rejected_jitter: 0,
     };
     for state in states {
         let [front, rear] = slip_angles_rad(params, state);

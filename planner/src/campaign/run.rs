@@ -2,6 +2,7 @@
 //! in process, judge the true trajectory.
 
 use cis_core::body::BodyGeometry;
+use cis_core::jitter::{jittered_tube, JitterSettings};
 use cis_core::plant::{ActuatorSettings, Plant, PlantSettings};
 use cis_core::random::{stream, unit};
 use cis_core::road::{generate, RoadSpec, Scenario};
@@ -86,8 +87,12 @@ pub fn plant_settings(draw: &PlantDraw, four_wheel: bool) -> PlantSettings {
     }
 }
 
-/// The sensor of a draw (noise on both positions, both steering angles).
-pub fn sensor_settings(draw: &PlantDraw, seed: u64) -> SensorSettings {
+/// The sensor of a draw: noise on both positions, and on the steering
+/// angles of the steered axles. A front-only car's rear axle is locked and
+/// has no angle sensor: its angle is known to be 0 (with noise on it the
+/// verifier rejects every plan, the locked rear being off by the noise).
+pub fn sensor_settings(draw: &PlantDraw, seed: u64, four_wheel: bool) -> SensorSettings {
+    let steering_rad = draw.noise_steering_deg.to_radians();
     SensorSettings {
         sigma: NoiseSigmas {
             x_m: draw.noise_position_m,
@@ -96,10 +101,19 @@ pub fn sensor_settings(draw: &PlantDraw, seed: u64) -> SensorSettings {
             u_m_s: draw.noise_u_m_s,
             v_m_s: draw.noise_v_m_s,
             omega_rad_s: draw.noise_yaw_rate_deg_s.to_radians(),
-            delta_f_rad: draw.noise_steering_deg.to_radians(),
-            delta_r_rad: draw.noise_steering_deg.to_radians(),
+            delta_f_rad: steering_rad,
+            delta_r_rad: if four_wheel { steering_rad } else { 0.0 },
         },
         delay_s: draw.sensor_delay_s,
+        seed,
+    }
+}
+
+/// The perception jitter of a draw.
+pub fn jitter_settings(draw: &PlantDraw, seed: u64) -> JitterSettings {
+    JitterSettings {
+        edge_sigma_m: draw.tube_jitter_m,
+        obstacle_sigma_m: draw.obstacle_jitter_m,
         seed,
     }
 }
@@ -131,8 +145,12 @@ impl CampaignSetup {
     pub fn run(&self, index: u64, replay_out: &str) -> Result<RunOutcome, String> {
         let (seeds, draw) = draw_run(&self.distribution, self.seed, index);
         let plant = plant_settings(&draw, self.controller.four_wheel);
-        let mut sensor = Sensor::new(sensor_settings(&draw, seeds.sensor))
-            .map_err(|e| format!("run {index}: {e}"))?;
+        let mut sensor = Sensor::new(sensor_settings(
+            &draw,
+            seeds.sensor,
+            self.controller.four_wheel,
+        ))
+        .map_err(|e| format!("run {index}: {e}"))?;
         let mut controller = self
             .controller
             .build()
@@ -140,9 +158,27 @@ impl CampaignSetup {
         let mut car = PlantCar(Plant::new(plant.clone(), self.scenario.initial_state));
         let tube = &self.scenario.tube;
         let mut measure = |k: u64, sensed: &StateVector| sensor.measure(k, sensed);
-        let mut perceive = |_cycle: u64, _t_s: f64| Perceived {
-            tube: tube.clone(),
-            obstacle_present: true,
+        let jitter = jitter_settings(&draw, seeds.jitter);
+        jitter.check().map_err(|e| format!("run {index}: {e}"))?;
+        let mut rejected_jitter = 0u64;
+        let mut perceive = |cycle: u64, _t_s: f64| {
+            if jitter.is_off() {
+                return Perceived {
+                    tube: tube.clone(),
+                    obstacle_present: true,
+                };
+            }
+            // As perception-stub: a jittered tube that is not valid is
+            // counted and the exact one published.
+            let tube = jittered_tube(&self.scenario.spec, true, &jitter.draw(cycle))
+                .unwrap_or_else(|_| {
+                    rejected_jitter += 1;
+                    tube.clone()
+                });
+            Perceived {
+                tube,
+                obstacle_present: true,
+            }
         };
         let trace = closed_loop::run(
             &mut controller,
@@ -154,13 +190,14 @@ impl CampaignSetup {
             },
             self.duration_s,
         );
-        let metrics = judge(
+        let mut metrics = judge(
             &trace.true_states,
             &plant.params,
             &self.body,
             &self.scenario,
             trace.command_counts(),
         );
+        metrics.rejected_jitter = rejected_jitter;
         let record = RunRecord {
             index,
             seeds,

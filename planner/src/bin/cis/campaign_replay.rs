@@ -45,6 +45,7 @@ pub fn replay(
                 "cycle": c.cycle,
                 "kind": format!("{:?}", c.kind).to_lowercase(),
                 "status": c.status,
+                "failure": c.failure,
                 "brake_request": c.brake_request,
                 "rates_rad_s": c.rates,
                 "measured": c.measured,
