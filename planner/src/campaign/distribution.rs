@@ -253,7 +253,11 @@ impl Distribution {
     pub fn parse(text: &str, path: &str) -> Result<Self, DistributionError> {
         let distribution: Self = serde_path_to_error::deserialize(toml::Deserializer::new(text))
             .map_err(|e| {
-                let field = e.path().to_string();
+                // Spanned's private inner field is no part of the user's file.
+                let field = e
+                    .path()
+                    .to_string()
+                    .replace(".$__serde_spanned_private_value", "");
                 let inner = e.into_inner();
                 let (line, column) = inner
                     .span()
@@ -435,9 +439,12 @@ impl Distribution {
 impl PlantDraw {
     /// The plant's vehicle parameters: the model's with this draw's changes.
     pub fn params(&self) -> VehicleParams {
-        let mut params = VehicleParams::default()
-            .with_mass(self.mass_kg)
-            .with_cg_shift(self.cg_shift_m);
+        let mut params = VehicleParams::default().with_mass(self.mass_kg);
+        // Table I's axle loads balance the CG only to their rounding: leave
+        // them as printed unless the CG moves.
+        if self.cg_shift_m != 0.0 {
+            params = params.with_cg_shift(self.cg_shift_m);
+        }
         params.yaw_inertia_kg_m2 = self.yaw_inertia_kg_m2;
         for tire in [&mut params.front_tire, &mut params.rear_tire] {
             tire.friction_mu = self.friction_mu;
@@ -460,4 +467,132 @@ fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, column)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cis_core::random::{stream, unit};
+
+    const D1: &str = include_str!("../../../deploy/campaign/d1.toml");
+
+    fn draws(d: &Distribution, seed: u64, n: u64) -> Vec<PlantDraw> {
+        (0..n)
+            .map(|i| {
+                let mut rng = stream(seed, i);
+                d.draw(&mut || unit(&mut rng))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn d1_parses_and_its_draws_stay_in_range() {
+        let d = Distribution::parse(D1, "d1.toml").unwrap();
+        let all = draws(&d, 7, 500);
+        let nominal = VehicleParams::default();
+        for p in &all {
+            assert!((0.6..1.0).contains(&p.friction_mu), "{p:?}");
+            let mass = p.mass_kg / nominal.mass_kg;
+            assert!((0.85..=1.15).contains(&mass), "{p:?}");
+            let inertia = p.yaw_inertia_kg_m2 / nominal.yaw_inertia_kg_m2;
+            assert!((0.85..=1.15).contains(&inertia), "{p:?}");
+            assert!((0.9..=1.1).contains(&(p.stiffness_b / 13.0)), "{p:?}");
+            assert!((0.95..=1.05).contains(&(p.shape_c / 1.285)), "{p:?}");
+            assert!((0.0..0.05).contains(&p.lag_s), "{p:?}");
+            assert_eq!(p.noise_position_m, 0.02);
+            assert_eq!(p.tube_jitter_m, 0.02);
+            assert_eq!(
+                (p.cg_shift_m, p.bias_deg, p.rear_friction_scale),
+                (0.0, 0.0, 1.0)
+            );
+        }
+        // The draws spread over the ranges, not one corner of them.
+        let low_mu = all.iter().filter(|p| p.friction_mu < 0.8).count();
+        assert!((200..300).contains(&low_mu), "{low_mu} of 500 below 0.8");
+        let (lo, hi) = d.range_of("tire.friction_mu").unwrap();
+        assert_eq!((lo, hi), (0.6, 1.0));
+        assert!(d.range_of("body.cg_shift_m").is_none());
+    }
+
+    #[test]
+    fn draws_are_reproducible_per_run_and_independent_of_other_parameters() {
+        let d = Distribution::parse(D1, "d1.toml").unwrap();
+        assert_eq!(draws(&d, 7, 20), draws(&d, 7, 20));
+        assert_ne!(draws(&d, 7, 20), draws(&d, 8, 20));
+        // Run 13 alone equals run 13 of a campaign.
+        let mut rng = stream(7, 13);
+        assert_eq!(d.draw(&mut || unit(&mut rng)), draws(&d, 7, 20)[13]);
+        // Fixing the mass leaves every other draw of the run as it was.
+        let fixed = Distribution::parse(&format!("{D1}\n"), "x").unwrap();
+        let mut fixed = fixed;
+        fixed.body.mass_kg = None;
+        for (a, b) in draws(&d, 7, 20).iter().zip(draws(&fixed, 7, 20)) {
+            assert_eq!(b.mass_kg, VehicleParams::default().mass_kg);
+            assert_eq!(
+                (a.friction_mu, a.lag_s, a.yaw_inertia_kg_m2),
+                (b.friction_mu, b.lag_s, b.yaw_inertia_kg_m2)
+            );
+        }
+    }
+
+    #[test]
+    fn an_empty_file_is_the_nominal_plant() {
+        let d = Distribution::parse("", "empty.toml").unwrap();
+        let p = draws(&d, 1, 1)[0];
+        assert_eq!(p.params(), VehicleParams::default());
+        assert_eq!(
+            (p.lag_s, p.noise_position_m, p.tube_jitter_m),
+            (0.0, 0.0, 0.0)
+        );
+        assert_eq!(p.rate_limit_deg_s, 70.0);
+    }
+
+    #[test]
+    fn errors_name_the_file_line_and_field() {
+        let cases = [
+            (
+                "[tire]\nfriction_mu = \"high\"\n",
+                "line 2",
+                "tire.friction_mu",
+            ),
+            (
+                "[tire]\nfriction_mu = { uniform = [1.0, 0.6] }\n",
+                "line 2",
+                "tire.friction_mu",
+            ),
+            (
+                "[body]\n\nmass_kg = { relative_pct = 150 }\n",
+                "line 3",
+                "body.mass_kg",
+            ),
+            (
+                "[body]\nmass_kg = { gaussian = 3 }\n",
+                "line 2",
+                "body.mass_kg",
+            ),
+            (
+                "[tire]\nfriction_mu = { uniform = [0.0, 1.0] }\n",
+                "line 2",
+                "tire.friction_mu",
+            ),
+            ("[actuator]\nlag_s = -0.01\n", "line 2", "actuator.lag_s"),
+            ("[sensor]\nposition = 0.02\n", "line 2", "sensor.position"),
+            (
+                "[perception]\ntube_jitter_m = 0.5\n",
+                "line 2",
+                "perception.tube_jitter_m",
+            ),
+        ];
+        for (text, line, field) in cases {
+            let message = Distribution::parse(text, "bad.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                message.starts_with("plant distribution bad.toml: ")
+                    && message.contains(line)
+                    && message.contains(&format!("field `{field}`")),
+                "{text:?} gave: {message}"
+            );
+        }
+    }
 }
