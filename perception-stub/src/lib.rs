@@ -1,8 +1,10 @@
 //! The tube generator's library: which tube to publish at a given time,
 //! from the road options or a scenario file. No transport here.
 
+use std::borrow::Cow;
 use std::path::Path;
 
+use cis_core::jitter::{jittered_tube, JitterError, JitterSettings};
 use cis_core::road::{generate, plain_road, RoadError, RoadSpec};
 use cis_core::{DrivableTube, VehicleParams};
 use serde::Deserialize;
@@ -16,6 +18,32 @@ pub struct ScenarioFile {
     /// Simulated time at which the obstacle appears, s.
     #[serde(default)]
     pub obstacle_appears_s: f64,
+    /// Perception jitter; unset fields keep the flags' values.
+    #[serde(default)]
+    pub jitter: JitterOverrides,
+}
+
+/// The jitter a scenario file may set (`[jitter]`).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JitterOverrides {
+    pub edge_sigma_m: Option<f64>,
+    pub obstacle_sigma_m: Option<f64>,
+    pub seed: Option<u64>,
+}
+
+impl JitterOverrides {
+    pub fn apply(&self, jitter: &mut JitterSettings) {
+        if let Some(sigma) = self.edge_sigma_m {
+            jitter.edge_sigma_m = sigma;
+        }
+        if let Some(sigma) = self.obstacle_sigma_m {
+            jitter.obstacle_sigma_m = sigma;
+        }
+        if let Some(seed) = self.seed {
+            jitter.seed = seed;
+        }
+    }
 }
 
 /// The road options a scenario file may set; the rest keep the seed's values.
@@ -66,6 +94,8 @@ pub enum ScenarioError {
     Road(#[from] RoadError),
     #[error("scenario: obstacle_appears_s must be finite and >= 0, got {0}")]
     AppearTime(f64),
+    #[error("scenario: {0}")]
+    Jitter(#[from] JitterError),
 }
 
 /// Reads a TOML scenario file; errors name the file, the line and the field.
@@ -115,8 +145,20 @@ pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
 #[derive(Debug, Clone)]
 pub struct TubeSchedule {
     pub appears_s: f64,
+    /// The road in the run's frame (the obstacle where the car meets it).
+    road: RoadSpec,
     plain: DrivableTube,
     with_obstacle: DrivableTube,
+    jitter: JitterSettings,
+}
+
+/// The tube perceived in one cycle.
+#[derive(Debug, Clone)]
+pub struct Perceived<'a> {
+    pub tube: Cow<'a, DrivableTube>,
+    pub obstacle_present: bool,
+    /// Why this cycle's jittered tube was unusable (the exact one is used).
+    pub jitter_failure: Option<JitterError>,
 }
 
 impl TubeSchedule {
@@ -139,9 +181,41 @@ impl TubeSchedule {
         let with_obstacle = generate(&shifted, &VehicleParams::default())?.tube;
         Ok(Self {
             appears_s,
+            road: shifted,
             plain,
             with_obstacle,
+            jitter: JitterSettings::default(),
         })
+    }
+
+    /// Jitters the perceived tubes from cycle to cycle (checked first).
+    pub fn with_jitter(mut self, jitter: JitterSettings) -> Result<Self, ScenarioError> {
+        jitter.check()?;
+        self.jitter = jitter;
+        Ok(self)
+    }
+
+    pub fn jitter(&self) -> &JitterSettings {
+        &self.jitter
+    }
+
+    /// The tube perceived in `cycle`, at simulated time `t_s`: the exact one,
+    /// or with the cycle's jitter (a pure function of the seed and cycle).
+    pub fn perceived(&self, t_s: f64, cycle: u64) -> Perceived<'_> {
+        let (exact, obstacle_present) = self.at(t_s);
+        let mut perceived = Perceived {
+            tube: Cow::Borrowed(exact),
+            obstacle_present,
+            jitter_failure: None,
+        };
+        if !self.jitter.is_off() {
+            let draw = self.jitter.draw(cycle);
+            match jittered_tube(&self.road, obstacle_present, &draw) {
+                Ok(tube) => perceived.tube = Cow::Owned(tube),
+                Err(e) => perceived.jitter_failure = Some(e),
+            }
+        }
+        perceived
     }
 
     /// The tube at simulated time `t_s` and whether it holds the obstacle.
@@ -177,6 +251,41 @@ mod tests {
     }
 
     #[test]
+    fn jitter_moves_the_tube_per_cycle_and_repeats_per_seed() {
+        let jitter = JitterSettings {
+            edge_sigma_m: 0.02,
+            obstacle_sigma_m: 0.5,
+            seed: 4,
+        };
+        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.0)
+            .unwrap()
+            .with_jitter(jitter)
+            .unwrap();
+        let again = schedule.clone();
+        let a = schedule.perceived(0.3, 3);
+        assert!(a.obstacle_present && a.jitter_failure.is_none());
+        a.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+        assert_ne!(*a.tube, *schedule.with_obstacle(), "not jittered");
+        assert_eq!(a.tube, again.perceived(0.3, 3).tube, "not repeatable");
+        assert_ne!(
+            a.tube,
+            schedule.perceived(0.3, 4).tube,
+            "the same every cycle"
+        );
+        let exact = TubeSchedule::new(&RoadSpec::default(), 0.0).unwrap();
+        assert_eq!(*exact.perceived(0.3, 3).tube, *exact.with_obstacle());
+        let too_much = JitterSettings {
+            edge_sigma_m: 0.5,
+            ..jitter
+        };
+        let text = exact.with_jitter(too_much).unwrap_err().to_string();
+        assert!(
+            text.contains("edge_sigma_m") && text.contains("0.5"),
+            "{text}"
+        );
+    }
+
+    #[test]
     fn scenario_file_errors_name_the_line_and_field() {
         let dir = std::env::temp_dir().join(format!("cis-scenario-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -196,11 +305,19 @@ mod tests {
         );
         std::fs::write(
             &path,
-            "obstacle_appears_s = 0.5\n[road]\nradius_m = 400.0\nside = \"inside\"\n",
+            "obstacle_appears_s = 0.5\n[road]\nradius_m = 400.0\nside = \"inside\"\n[jitter]\nedge_sigma_m = 0.02\nseed = 7\n",
         )
         .unwrap();
         let scenario = read_scenario(&path).unwrap();
         assert_eq!(scenario.road.radius_m, Some(400.0));
+        assert_eq!(scenario.jitter.edge_sigma_m, Some(0.02));
+        assert_eq!(scenario.jitter.seed, Some(7));
+        std::fs::write(&path, "[jitter]\nedge_sigma = 0.02\n").unwrap();
+        let text = read_scenario(&path).unwrap_err().to_string();
+        assert!(
+            text.contains("line 2") && text.contains("edge_sigma"),
+            "{text}"
+        );
         std::fs::remove_dir_all(dir).ok();
     }
 }

@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use cis_core::jitter::JitterSettings;
 use cis_core::road::{LaneChangeSide, RoadSpec, Turn};
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_transport::{services, Receiver, Sender};
@@ -55,8 +56,30 @@ struct Args {
     /// Simulated time at which the obstacle appears, s (before: the plain road).
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     obstacle_appears: f64,
+    /// Perception jitter: sigma of each tube boundary's lateral offset, drawn
+    /// afresh every cycle, m, in [0, 0.1] (0 = none).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    edge_jitter: f64,
+    /// Perception jitter: sigma of the obstacle's position along the lane,
+    /// drawn afresh every cycle, m, in [0, 2] (0 = none).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    obstacle_jitter: f64,
+    /// Seed of the jitter: cycle k's draws are a function of (seed, k) alone.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    jitter_seed: u64,
     /// A TOML scenario file (`obstacle_appears_s`, `[road]` radius_m, straight,
-    /// turn, side, lane_width_m, obstacle_m); it overrides the flags.
+    /// turn, side, lane_width_m, obstacle_m, `[jitter]` edge_sigma_m,
+    /// obstacle_sigma_m, seed); it overrides the flags.
     #[arg(long, value_name = "FILE")]
     scenario_file: Option<PathBuf>,
     /// Print the tube with the obstacle as JSON and exit (no iceoryx2).
@@ -106,12 +129,30 @@ fn run(args: &Args) -> Result<(), String> {
         ..RoadSpec::default()
     };
     let mut appears_s = args.obstacle_appears;
+    let mut jitter = JitterSettings {
+        edge_sigma_m: args.edge_jitter,
+        obstacle_sigma_m: args.obstacle_jitter,
+        seed: args.jitter_seed,
+    };
+    if let Err(e) = jitter.check() {
+        // Name the flag, not the field: the user typed the flag.
+        return Err(e
+            .to_string()
+            .replace("edge_sigma_m", "--edge-jitter")
+            .replace("obstacle_sigma_m", "--obstacle-jitter"));
+    }
     if let Some(path) = &args.scenario_file {
         let scenario = read_scenario(path).map_err(|e| e.to_string())?;
         scenario.road.apply(&mut spec);
         appears_s = scenario.obstacle_appears_s;
+        scenario.jitter.apply(&mut jitter);
+        jitter
+            .check()
+            .map_err(|e| format!("scenario file {}: {e}", path.display()))?;
     }
-    let schedule = TubeSchedule::new(&spec, appears_s).map_err(|e| e.to_string())?;
+    let schedule = TubeSchedule::new(&spec, appears_s)
+        .and_then(|s| s.with_jitter(jitter))
+        .map_err(|e| e.to_string())?;
     if args.print_json {
         let json = serde_json::to_string(schedule.with_obstacle()).map_err(|e| e.to_string())?;
         println!("{json}");
@@ -137,11 +178,16 @@ fn run(args: &Args) -> Result<(), String> {
         .map_err(|e| format!("waitset attach: {e:?}"))?;
     tracing::info!(
         appears_s,
+        edge_jitter_m = jitter.edge_sigma_m,
+        obstacle_jitter_m = jitter.obstacle_sigma_m,
+        jitter_seed = jitter.seed,
         "publishing tubes on {} for each planning cycle",
         services::TUBE
     );
 
     let mut failure = None;
+    // Cycles whose jittered tube was invalid (the exact tube went out).
+    let mut jitter_failures = 0u64;
     let result = waitset.wait_and_process(|_| {
         let mut cycle_states = Vec::new();
         if let Err(e) = states.drain(|s| {
@@ -154,18 +200,30 @@ fn run(args: &Args) -> Result<(), String> {
         }
         for state in cycle_states {
             let t_s = state.sim_time_ns as f64 * 1e-9;
-            let (tube, obstacle_present) = schedule.at(t_s);
+            let perceived = schedule.perceived(t_s, state.cycle);
+            if let Some(e) = &perceived.jitter_failure {
+                jitter_failures += 1;
+                tracing::warn!(
+                    cycle = state.cycle,
+                    jitter_failures,
+                    "publishing the exact tube: {e}"
+                );
+            }
             let message = TubeMsg {
                 header: tubes.next_header(),
-                tube: tube.clone(),
-                obstacle_present,
+                tube: perceived.tube.into_owned(),
+                obstacle_present: perceived.obstacle_present,
                 cycle: state.cycle,
             };
             if let Err(e) = tubes.send(&message) {
                 failure = Some(e.to_string());
                 return CallbackProgression::Stop;
             }
-            tracing::debug!(cycle = state.cycle, obstacle_present, "tube published");
+            tracing::debug!(
+                cycle = state.cycle,
+                obstacle_present = message.obstacle_present,
+                "tube published"
+            );
         }
         CallbackProgression::Continue
     });
@@ -174,7 +232,7 @@ fn run(args: &Args) -> Result<(), String> {
     }
     match result {
         Ok(outcome) => {
-            tracing::info!(?outcome, "perception-stub stops");
+            tracing::info!(?outcome, jitter_failures, "perception-stub stops");
             Ok(())
         }
         Err(e) => Err(format!("waitset: {e:?}")),
