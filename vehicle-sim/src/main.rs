@@ -5,93 +5,22 @@
 
 mod report;
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use cis_core::plant::{Plant, PlantSettings};
+use cis_core::plant::Plant;
+use cis_core::sensor::{Sensor, PUBLICATION_PERIOD_S};
 use cis_core::steady::steady_cornering;
 use cis_core::wire::{CommandKind, CommandMsg, StateMsg, TubeMsg};
 use cis_core::{DrivableTube, VehicleParams};
 use cis_transport::{monotonic_ns, services, Receiver, Sender};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use iceoryx2::prelude::*;
+use vehicle_sim::args::{Args, CurveTurn};
+use vehicle_sim::config;
 use vehicle_sim::schedule::{Arrival, CommandSchedule};
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum CurveTurn {
-    Right,
-    Left,
-}
-
-/// Simulate the car and close the loop with the planner over iceoryx2.
-#[derive(Parser)]
-#[command(name = "vehicle-sim", version)]
-struct Args {
-    /// Wait for the planner's command at every 100 ms cycle (deterministic).
-    #[arg(long)]
-    lockstep: bool,
-    /// With --lockstep: never run faster than real time (each 10 ms step
-    /// waits for a 10 ms tick), so a run lasts its wall-clock time while
-    /// staying deterministic. For tests of things that happen in wall time.
-    #[arg(long, requires = "lockstep")]
-    paced: bool,
-    /// Simulated time to run, s.
-    #[arg(long, value_name = "S", default_value_t = 3.0)]
-    run: f64,
-    /// Radius of the host lane's centre, m (for the initial steady cornering).
-    #[arg(
-        long,
-        value_name = "M",
-        default_value_t = 500.0,
-        conflicts_with = "straight"
-    )]
-    radius: f64,
-    /// A straight road.
-    #[arg(long)]
-    straight: bool,
-    /// Direction of the curve.
-    #[arg(long, value_enum, default_value = "right")]
-    turn: CurveTurn,
-    /// Speed, m/s.
-    #[arg(long, value_name = "M_S", default_value_t = 35.0)]
-    speed: f64,
-    /// Steer the rear axle too.
-    #[arg(long)]
-    four_wheel: bool,
-    /// Plant friction coefficient (the planner assumes 0.8).
-    #[arg(long, default_value_t = 0.8)]
-    mu: f64,
-    /// Plant mass, kg (the planner assumes 1982).
-    #[arg(long, value_name = "KG", default_value_t = 1982.0)]
-    mass: f64,
-    /// Steering-actuator lag (first-order time constant), ms; 0 = ideal.
-    #[arg(long, value_name = "MS", default_value_t = 0.0)]
-    actuator_lag: f64,
-    /// Commands older than this are stale: hold the steering angle, ms.
-    #[arg(long, value_name = "MS", default_value_t = 200.0)]
-    command_timeout: f64,
-    /// In lockstep, re-send the cycle's state if no command came within this, ms.
-    #[arg(long, value_name = "MS", default_value_t = 50.0)]
-    retransmit: f64,
-    /// Before the first state, wait until this many subscribers (planner,
-    /// perception-stub, ...) are connected to cis/state, so that none misses
-    /// the start; 0 = start at once.
-    #[arg(long, value_name = "N", default_value_t = 0)]
-    wait_for_subscribers: usize,
-    /// How long to wait for them before giving up, s.
-    #[arg(long, value_name = "S", default_value_t = 10.0)]
-    subscriber_timeout: f64,
-    /// Where to write the actual trajectory (JSON; a .csv beside it).
-    #[arg(long, value_name = "FILE", default_value = "out/trajectory.json")]
-    out: PathBuf,
-    /// Publisher id in the message headers (default: the process id, so that a
-    /// restarted process starts a new sequence that subscribers accept).
-    #[arg(long)]
-    publisher_id: Option<u32>,
-}
-
-/// One recorded sample: time and state, every 10 ms.
+/// One recorded sample: time and true state, every 10 ms.
 pub struct Sample {
     pub t_s: f64,
     pub state: cis_core::StateVector,
@@ -117,11 +46,13 @@ fn main() -> ExitCode {
     }
 }
 
-const STATE_PERIOD_S: f64 = 0.01;
+const STATE_PERIOD_S: f64 = PUBLICATION_PERIOD_S;
 const STATES_PER_CYCLE: u64 = 10;
 
 struct Sim {
     plant: Plant,
+    /// Turns the true state into the published measurement.
+    sensor: Sensor,
     sender: Sender<StateMsg>,
     step: u64,
     last_command: Option<CommandMsg>,
@@ -144,11 +75,14 @@ impl Sim {
         self.step / STATES_PER_CYCLE
     }
 
+    /// Publishes the measured state of this step (the same for a
+    /// retransmit); records the true one when `record`.
     fn publish(&mut self, record: bool) -> Result<(), String> {
+        let measured = self.sensor.measure(self.step, &self.plant.sensed_state());
         let message = StateMsg {
             header: self.sender.next_header(),
             sim_time_ns: self.step * 10_000_000,
-            state: *self.plant.state(),
+            state: measured,
             cycle_start: self.step % STATES_PER_CYCLE == 0,
             cycle: self.cycle(),
             applied_command: self.last_command.map(|c| c.header.sequence),
@@ -221,34 +155,6 @@ impl Sim {
     }
 }
 
-/// Checks the numeric options: a clear error instead of a panic or a silent 0.
-fn check_args(args: &Args) -> Result<(), String> {
-    let positive = [
-        ("--run", args.run),
-        ("--radius", args.radius),
-        ("--speed", args.speed),
-        ("--mass", args.mass),
-        ("--retransmit", args.retransmit),
-        ("--command-timeout", args.command_timeout),
-        ("--subscriber-timeout", args.subscriber_timeout),
-    ];
-    for (flag, value) in positive {
-        if !(value.is_finite() && value > 0.0) {
-            return Err(format!("{flag} must be positive and finite, got {value}"));
-        }
-    }
-    if !(args.mu.is_finite() && args.mu > 0.0 && args.mu <= 2.0) {
-        return Err(format!("--mu must be in (0, 2], got {}", args.mu));
-    }
-    if !(args.actuator_lag.is_finite() && args.actuator_lag >= 0.0) {
-        return Err(format!(
-            "--actuator-lag must be >= 0 and finite, got {}",
-            args.actuator_lag
-        ));
-    }
-    Ok(())
-}
-
 /// Waits (on a WaitSet interval: iceoryx2 has no connect event) until
 /// `wanted` subscribers are connected to the state topic.
 fn wait_for_subscribers(
@@ -292,7 +198,17 @@ fn wait_for_subscribers(
 }
 
 fn run(args: &Args) -> Result<ExitCode, String> {
-    check_args(args)?;
+    args.check().map_err(|e| e.to_string())?;
+    let flags = args.plant_inputs().map_err(|e| e.to_string())?;
+    let file = match &args.plant {
+        Some(path) => config::read_plant_file(path).map_err(|e| e.to_string())?,
+        None => config::Inputs::default(),
+    };
+    let (mut settings, sensor_settings) = config::build(&file, &flags, args.four_wheel);
+    settings.command_timeout_s = args.command_timeout * 1e-3;
+    let sensor = Sensor::new(sensor_settings).map_err(|e| e.to_string())?;
+    // Before anything runs: a run whose trajectory cannot be written is lost.
+    report::check_writable(&args.out)?;
     let curvature = match (args.straight, args.turn) {
         (true, _) => 0.0,
         (false, CurveTurn::Right) => -1.0 / args.radius,
@@ -302,17 +218,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let initial = steady_cornering(&model, args.speed, curvature)
         .map_err(|e| e.to_string())?
         .state_at_origin(args.speed);
-    let params = model.with_friction(args.mu).with_mass(args.mass);
-    let settings = PlantSettings {
-        params,
-        actuator: cis_core::plant::ActuatorSettings {
-            lag_s: args.actuator_lag * 1e-3,
-            ..Default::default()
-        },
-        command_timeout_s: args.command_timeout * 1e-3,
-        four_wheel: args.four_wheel,
-        ..PlantSettings::default()
-    };
     let run_steps = (args.run / STATE_PERIOD_S).round() as u64;
 
     let node = cis_transport::create_node("vehicle-sim").map_err(|e| e.to_string())?;
@@ -328,6 +233,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     .map_err(|e| e.to_string())?;
     let mut sim = Sim {
         plant: Plant::new(settings.clone(), initial),
+        sensor,
         sender,
         step: 0,
         last_command: None,
@@ -369,7 +275,11 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     tracing::info!(
         lockstep = args.lockstep,
         run_s = args.run,
-        mu = args.mu,
+        mu_front = settings.params.front_tire.friction_mu,
+        mu_rear = settings.params.rear_tire.friction_mu,
+        mass_kg = settings.params.mass_kg,
+        lag_s = settings.actuator.lag_s,
+        noisy = !sensor_settings.is_perfect(),
         "vehicle-sim starts"
     );
     sim.publish(true)?;
@@ -493,7 +403,11 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         &args.out,
         &sim.samples,
         judged_tube.as_ref(),
-        &settings,
+        &report::Setup {
+            plant: &settings,
+            sensor: &sensor_settings,
+            plant_file: args.plant.as_deref(),
+        },
         &report::RunCounts {
             kinds: sim.kinds,
             brake_requests: sim.brake_requests,

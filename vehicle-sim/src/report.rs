@@ -6,8 +6,9 @@ use std::path::Path;
 
 use cis_core::model::slip_angles_rad;
 use cis_core::plant::{PlantCounters, PlantSettings};
+use cis_core::sensor::SensorSettings;
 use cis_core::verify::{check_trajectory, VerifierSetup};
-use cis_core::{DrivableTube, Horizon, VehicleParams, VerifierTolerances};
+use cis_core::{DrivableTube, Horizon, VerifierTolerances};
 use serde_json::json;
 
 use crate::Sample;
@@ -25,15 +26,90 @@ pub struct RunCounts {
     pub dropped_sequences: u64,
 }
 
+/// What the run simulated, echoed in the report.
+pub struct Setup<'a> {
+    pub plant: &'a PlantSettings,
+    pub sensor: &'a SensorSettings,
+    pub plant_file: Option<&'a Path>,
+}
+
+/// Checks, before the run, that `out` and the CSV beside it can be written:
+/// the directory is created and a probe file written and removed there; an
+/// existing file is opened for appending, never truncated.
+pub fn check_writable(out: &Path) -> Result<(), String> {
+    let dir = out.parent().filter(|d| !d.as_os_str().is_empty());
+    if let Some(dir) = dir {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            format!(
+                "--out {}: cannot create {}: {e}",
+                out.display(),
+                dir.display()
+            )
+        })?;
+    }
+    let probe = sibling(out, "probe");
+    std::fs::write(&probe, b"").map_err(|e| {
+        format!(
+            "--out {}: cannot write in its directory: {e}",
+            out.display()
+        )
+    })?;
+    std::fs::remove_file(&probe).ok();
+    for path in [out.to_path_buf(), out.with_extension("csv")] {
+        if path.is_dir() {
+            return Err(format!(
+                "--out {}: {} is a directory",
+                out.display(),
+                path.display()
+            ));
+        }
+        if path.exists() {
+            std::fs::OpenOptions::new()
+                .append(true)
+                .open(&path)
+                .map_err(|e| {
+                    format!(
+                        "--out {}: cannot write {}: {e}",
+                        out.display(),
+                        path.display()
+                    )
+                })?;
+        }
+    }
+    Ok(())
+}
+
+/// A hidden file beside `path`, for this process.
+fn sibling(path: &Path, what: &str) -> std::path::PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(Default::default, |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.{what}-{}", std::process::id()))
+}
+
+/// Writes `contents` to `path` through a file beside it and a rename, so
+/// that a failed write leaves any previous file whole.
+fn replace_file(path: &Path, contents: &[u8]) -> Result<(), String> {
+    let temporary = sibling(path, "tmp");
+    std::fs::write(&temporary, contents)
+        .and_then(|()| std::fs::rename(&temporary, path))
+        .map_err(|e| {
+            std::fs::remove_file(&temporary).ok();
+            format!("cannot write {}: {e}", path.display())
+        })
+}
+
 /// Writes `out` (JSON) and a CSV beside it, prints the outcome, and returns
-/// whether the car stayed inside the tube within every path limit.
+/// whether the car stayed inside the tube within every path limit. The
+/// verdict is on the true state, never the measured one.
 pub fn finish(
     out: &Path,
     samples: &[Sample],
     tube: Option<&DrivableTube>,
-    settings: &PlantSettings,
+    setup: &Setup<'_>,
     counts: &RunCounts,
 ) -> Result<bool, String> {
+    let settings = setup.plant;
     let RunCounts {
         kinds,
         brake_requests,
@@ -42,8 +118,9 @@ pub fn finish(
         rejected_messages,
         dropped_sequences,
     } = counts;
-    // Slips as the planner's model sees them (its parameters, not the plant's).
-    let model = VehicleParams::default();
+    // The true slips: the true state (wheel angles) on the true car's
+    // geometry (a CG shift moves the axles).
+    let model = settings.params;
     let rows: Vec<Vec<f64>> = samples
         .iter()
         .map(|s| {
@@ -101,15 +178,16 @@ pub fn finish(
         "stale_command_s": stale_command_s,
         "rejected_messages": rejected_messages,
         "dropped_sequences": dropped_sequences,
-        "plant": { "mu": settings.params.front_tire.friction_mu, "mass_kg": settings.params.mass_kg, "actuator_lag_s": settings.actuator.lag_s },
+        "plant_file": setup.plant_file.map(|p| p.display().to_string()),
+        "plant": settings,
+        "sensor": setup.sensor,
         "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
-    std::fs::write(out, report.to_string())
-        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    replace_file(out, report.to_string().as_bytes())?;
     let csv_path = out.with_extension("csv");
     let mut csv = String::from("t,x,y,psi,u,v,omega,delta_f,delta_r,alpha_f_deg,alpha_r_deg\n");
     for row in &rows {
@@ -117,8 +195,7 @@ pub fn finish(
         csv.push_str(&line.join(","));
         csv.push('\n');
     }
-    std::fs::write(&csv_path, csv)
-        .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+    replace_file(&csv_path, csv.as_bytes())?;
 
     let verdict_text = match inside {
         Some(true) => "INSIDE the tube, every path limit held".to_owned(),
