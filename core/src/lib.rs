@@ -10,12 +10,17 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod actuator;
+pub mod body;
 pub mod horizon;
+pub mod jitter;
 pub mod lane;
 pub mod model;
 pub mod params;
+pub mod plant;
+pub mod random;
 pub mod rk4;
 pub mod road;
+pub mod sensor;
 pub mod state;
 pub mod steady;
 pub mod tube;

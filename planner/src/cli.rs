@@ -37,6 +37,32 @@ pub struct RobustArgs {
 }
 
 impl RobustArgs {
+    /// The flags that reproduce these arguments where they differ from the
+    /// defaults (for replay commands), each with a leading space.
+    pub fn replay_flags(&self) -> String {
+        let defaults = RobustOptions::CLOSED_LOOP;
+        let mut flags = String::new();
+        if self.robust == Toggle::Off {
+            flags.push_str(" --robust off");
+        }
+        if self.tube_margin != defaults.tube_margin_m {
+            flags.push_str(&format!(" --tube-margin {}", self.tube_margin));
+        }
+        if self.margin_growth != defaults.margin_growth_s {
+            flags.push_str(&format!(" --margin-growth {}", self.margin_growth));
+        }
+        if self.model_actuator_lag != 0.0 {
+            flags.push_str(&format!(
+                " --model-actuator-lag {}",
+                self.model_actuator_lag
+            ));
+        }
+        if self.estimate == Toggle::Off {
+            flags.push_str(" --estimate off");
+        }
+        flags
+    }
+
     /// The options these arguments give, or an error naming the flag.
     pub fn options(&self) -> Result<RobustOptions, String> {
         let checks = [

@@ -12,7 +12,9 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod audit;
+pub mod campaign;
 pub mod cli;
+pub mod closed_loop;
 pub mod error;
 pub mod estimate;
 pub mod ipopt;
