@@ -7,4 +7,5 @@
 
 pub mod args;
 pub mod config;
+pub mod plant_file;
 pub mod schedule;

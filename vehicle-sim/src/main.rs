@@ -201,7 +201,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     args.check().map_err(|e| e.to_string())?;
     let flags = args.plant_inputs().map_err(|e| e.to_string())?;
     let file = match &args.plant {
-        Some(path) => config::read_plant_file(path).map_err(|e| e.to_string())?,
+        Some(path) => vehicle_sim::plant_file::read_plant_file(path).map_err(|e| e.to_string())?,
         None => config::Inputs::default(),
     };
     let (mut settings, sensor_settings) = config::build(&file, &flags, args.four_wheel);
