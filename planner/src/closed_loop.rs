@@ -154,8 +154,8 @@ pub fn run(
         let seen = perception(cycle, sim_time_s);
         controller.set_deadline(deadline);
         // As the planner process: every measured state feeds the estimator.
-        controller.observe(cycle, &measured);
-        let decision = controller.cycle(cycle, &measured, &seen.tube, seen.obstacle_present);
+        let planning_state = controller.observe(cycle, &measured);
+        let decision = controller.cycle(cycle, &planning_state, &seen.tube, seen.obstacle_present);
         car.command(decision.rates);
         if trace.first_plan.is_none() {
             trace.first_plan.clone_from(&decision.plan);
@@ -176,6 +176,8 @@ pub fn run(
             let published = sensor(step, &car.sensed_state());
             if step % STEPS_PER_CYCLE == 0 {
                 measured = published;
+            } else {
+                controller.observe_sample(step, &published);
             }
             if step >= run_steps {
                 break;

@@ -31,6 +31,10 @@ pub struct EstimatorOptions {
     /// Measurement noise of the lateral velocity, m/s, and of the yaw rate, rad/s.
     pub noise_v_m_s: f64,
     pub noise_omega_rad_s: f64,
+    /// Plan from the mean of the last interval's published states, each
+    /// carried forward to the cycle's start by the model, instead of the
+    /// cycle-start state alone (a tenth of the noise's variance).
+    pub average_states: bool,
 }
 
 impl EstimatorOptions {
@@ -41,11 +45,13 @@ impl EstimatorOptions {
         lag_max_s: 0.1,
         noise_v_m_s: 0.03,
         noise_omega_rad_s: 0.005,
+        average_states: false,
     };
 
     pub const ON: Self = Self {
         friction: true,
         lag: true,
+        average_states: true,
         ..Self::OFF
     };
 }
@@ -71,6 +77,8 @@ pub struct PlantEstimator {
     step_s: f64,
     steps_per_interval: usize,
     history: Vec<Observation>,
+    /// Published states since the last cycle's start, by 10 ms step.
+    samples: Vec<(u64, StateVector)>,
     friction: [f64; 2],
     covariance: [[f64; 2]; 2],
     lag_s: f64,
@@ -93,6 +101,7 @@ impl PlantEstimator {
             step_s: horizon.step_s(),
             steps_per_interval: horizon.steps_per_interval,
             history: Vec::new(),
+            samples: Vec::new(),
             friction: [
                 nominal.front_tire.friction_mu,
                 nominal.rear_tire.friction_mu,
@@ -107,6 +116,7 @@ impl PlantEstimator {
     pub fn reset(&mut self) {
         let sigma2 = self.options.friction_prior_sigma.powi(2);
         self.history.clear();
+        self.samples.clear();
         self.friction = [
             self.nominal.front_tire.friction_mu,
             self.nominal.rear_tire.friction_mu,
@@ -140,6 +150,60 @@ impl PlantEstimator {
             rates = lag.advance(&rates, &o.command.unwrap_or([0.0, 0.0])).1;
         }
         rates
+    }
+
+    /// A published state at integration step `step` (10 ms steps from the
+    /// run's start), for the averaging; the cycle-start states too.
+    pub fn observe_sample(&mut self, step: u64, measured: &StateVector) {
+        if !measured.iter().all(|v| v.is_finite()) || self.samples.iter().any(|(s, _)| *s == step) {
+            return;
+        }
+        self.samples.push((step, *measured));
+        let steps = self.steps_per_interval as u64;
+        let newest = self.samples.iter().map(|(s, _)| *s).max().unwrap_or(step);
+        self.samples.retain(|(s, _)| s + steps >= newest);
+    }
+
+    /// The state to plan `cycle` from: with averaging, the mean of the
+    /// samples of the interval that ends at its start, each carried there
+    /// by the model under the interval's command; else `measured`.
+    pub fn planning_state(&self, cycle: u64, measured: &StateVector) -> StateVector {
+        let steps = self.steps_per_interval as u64;
+        let start_step = cycle * steps;
+        let previous = self.history.iter().position(|o| o.cycle + 1 == cycle);
+        let command = previous.and_then(|i| self.history[i].command);
+        let (Some(i), Some(command), true) = (previous, command, self.options.average_states)
+        else {
+            return *measured;
+        };
+        let params = self.params();
+        let lag = LagStep::new(self.lag_s, self.step_s);
+        let mut sum = *measured;
+        let mut count = 1.0;
+        for (step, sample) in &self.samples {
+            let Some(ahead) = start_step
+                .checked_sub(*step)
+                .filter(|a| (1..steps).contains(a))
+            else {
+                continue;
+            };
+            // The actual rates at the sample, then carried to the start.
+            let mut actual = self.rates_before(i, self.lag_s);
+            for _ in 0..steps - ahead {
+                actual = lag.advance(&actual, &command).1;
+            }
+            let mut x = *sample;
+            for _ in 0..ahead {
+                let (mean, end) = lag.advance(&actual, &command);
+                actual = end;
+                x = rk4::step(&params, &x, &mean, self.step_s);
+            }
+            for (total, value) in sum.iter_mut().zip(&x) {
+                *total += value;
+            }
+            count += 1.0;
+        }
+        sum.map(|total| total / count)
     }
 
     /// The command sent for `cycle`.

@@ -103,9 +103,19 @@ impl MpcController {
     }
 
     /// A measured state at the start of `cycle` (every cycle's, whatever
-    /// is planned from it): the estimator learns from it.
-    pub fn observe(&mut self, cycle: u64, measured: &StateVector) {
+    /// is planned from it): the estimator learns from it. Returns the
+    /// state to plan from (the averaged estimate, see
+    /// [`EstimatorOptions::average_states`]).
+    pub fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
+        let steps = self.planner.options().horizon.steps_per_interval as u64;
+        self.estimator.observe_sample(cycle * steps, measured);
         self.estimator.observe(cycle, measured);
+        self.estimator.planning_state(cycle, measured)
+    }
+
+    /// A published state between cycle starts, at 10 ms step `step` of the run.
+    pub fn observe_sample(&mut self, step: u64, measured: &StateVector) {
+        self.estimator.observe_sample(step, measured);
     }
 
     /// The estimator (its estimates, for the audit).

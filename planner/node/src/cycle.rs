@@ -97,6 +97,10 @@ impl Loop {
         }
         if state.cycle_start {
             self.pending = Some(state);
+        } else {
+            // 10 ms publications: the estimator averages them.
+            self.controller
+                .observe_sample(state.sim_time_ns / 10_000_000, &state.state);
         }
     }
 
@@ -162,7 +166,8 @@ impl Loop {
         let taken_ns = monotonic_ns();
         // Every measured cycle-start state feeds the estimator, whatever
         // is then planned from it.
-        self.controller.observe(state.cycle, &state.state);
+        let mut state = state;
+        state.state = self.controller.observe(state.cycle, &state.state);
         let estimator = self.controller.estimator();
         let (friction, lag_s) = (estimator.friction(), estimator.lag_s());
         let span = tracing::info_span!(
