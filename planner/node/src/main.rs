@@ -12,8 +12,8 @@ use std::time::Duration;
 
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_planner::audit::AuditLayer;
-use cis_planner::mpc::MpcController;
-use cis_planner::{Planner, PlannerOptions, SolverKind};
+use cis_planner::closed_loop::ControllerConfig;
+use cis_planner::SolverKind;
 use cis_transport::{services, Receiver};
 use clap::Parser;
 use iceoryx2::prelude::*;
@@ -104,13 +104,14 @@ fn run(args: &Args) -> Result<(), String> {
         None if args.lockstep => None,
         None => Some(Duration::from_millis(80)),
     };
-    let options = PlannerOptions {
+    // The one place the controller is built from the options (the campaign too).
+    let controller = ControllerConfig {
         four_wheel: args.four_wheel,
         solver: args.solver,
-        max_solve_time: deadline,
-        ..PlannerOptions::default()
-    };
-    let controller = MpcController::new(Planner::new(options).map_err(|e| e.to_string())?);
+        deadline,
+    }
+    .build()
+    .map_err(|e| e.to_string())?;
 
     let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =

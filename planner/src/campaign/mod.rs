@@ -3,6 +3,7 @@
 
 pub mod distribution;
 pub mod metrics;
+pub mod processes;
 pub mod run;
 pub mod summary;
 

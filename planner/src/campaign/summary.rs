@@ -153,7 +153,7 @@ fn binned(
     bins: usize,
     value: impl Fn(&RunRecord) -> f64,
 ) -> Vec<Bin> {
-    if !(hi > lo) || bins == 0 {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) || bins == 0 {
         return Vec::new();
     }
     let width = (hi - lo) / bins as f64;

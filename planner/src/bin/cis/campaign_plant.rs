@@ -1,22 +1,40 @@
-//! A campaign run's plant as a `vehicle-sim --plant` file, and the flags
-//! that give the three processes the run's sensor and perception seeds.
+//! A campaign run's plant as a `vehicle-sim --plant` file, and the commands
+//! that run it as three processes (lockstep).
 
 use std::path::Path;
 
-use cis_planner::campaign::run::{sensor_settings, CampaignSetup, RunOutcome};
+use cis_planner::campaign::processes::{perception_flags, plant_file, sim_flags};
+use cis_planner::campaign::run::{jitter_settings, sensor_settings, CampaignSetup, RunOutcome};
 
-pub fn write(path: &Path, outcome: &RunOutcome, _setup: &CampaignSetup) -> Result<(), String> {
-    let text = toml::to_string(&outcome.plant).map_err(|e| e.to_string())?;
-    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+pub fn write(path: &Path, outcome: &RunOutcome, setup: &CampaignSetup) -> Result<(), String> {
+    let record = &outcome.record;
     let sensor = sensor_settings(
-        &outcome.record.plant,
-        outcome.record.seeds.sensor,
-        outcome.plant.four_wheel,
+        &record.plant,
+        record.seeds.sensor,
+        setup.controller.four_wheel,
+    );
+    let jitter = jitter_settings(&record.plant, record.seeds.jitter);
+    std::fs::write(path, plant_file(&outcome.plant, &sensor))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let four_wheel = if setup.controller.four_wheel {
+        " --four-wheel"
+    } else {
+        ""
+    };
+    println!(
+        "cis campaign: wrote {}; as three processes:",
+        path.display()
     );
     println!(
-        "cis campaign: wrote {}; sensor {}",
+        "    perception-stub {}",
+        perception_flags(&jitter).join(" ")
+    );
+    println!("    planner --lockstep{four_wheel}");
+    println!(
+        "    vehicle-sim --lockstep{four_wheel} --run {} --plant {} {}",
+        setup.duration_s,
         path.display(),
-        serde_json::to_string(&sensor).map_err(|e| e.to_string())?
+        sim_flags(&sensor).join(" ")
     );
     Ok(())
 }
