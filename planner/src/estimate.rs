@@ -35,6 +35,10 @@ pub struct EstimatorOptions {
     /// carried forward to the cycle's start by the model, instead of the
     /// cycle-start state alone (a tenth of the noise's variance).
     pub average_states: bool,
+    /// Plan with the estimated grip less this many standard deviations of
+    /// its uncertainty: pessimistic while the estimate is young (the big
+    /// steering comes first), the estimate itself once it has converged.
+    pub friction_confidence_sigmas: f64,
 }
 
 impl EstimatorOptions {
@@ -46,12 +50,14 @@ impl EstimatorOptions {
         noise_v_m_s: 0.03,
         noise_omega_rad_s: 0.005,
         average_states: false,
+        friction_confidence_sigmas: 0.0,
     };
 
     pub const ON: Self = Self {
         friction: true,
         lag: true,
         average_states: true,
+        friction_confidence_sigmas: 0.0,
         ..Self::OFF
     };
 }
@@ -125,8 +131,22 @@ impl PlantEstimator {
         self.lag_s = self.configured_lag_s;
     }
 
-    /// The model with the estimated grip.
+    /// The model to plan with: the estimated grip, less the configured
+    /// share of its uncertainty.
     pub fn params(&self) -> VehicleParams {
+        let k = self.options.friction_confidence_sigmas;
+        let mut params = self.nominal;
+        let low = |axle: usize| {
+            let mu = self.friction[axle] - k * self.covariance[axle][axle].max(0.0).sqrt();
+            mu.clamp(FRICTION_RANGE.0, FRICTION_RANGE.1)
+        };
+        params.front_tire.friction_mu = low(0);
+        params.rear_tire.friction_mu = low(1);
+        params
+    }
+
+    /// The estimate itself (for the sensitivities and the audit).
+    fn estimated_params(&self) -> VehicleParams {
         let mut params = self.nominal;
         params.front_tire.friction_mu = self.friction[0];
         params.rear_tire.friction_mu = self.friction[1];
@@ -176,7 +196,7 @@ impl PlantEstimator {
         else {
             return *measured;
         };
-        let params = self.params();
+        let params = self.estimated_params();
         let lag = LagStep::new(self.lag_s, self.step_s);
         let mut sum = *measured;
         let mut count = 1.0;
@@ -321,7 +341,7 @@ impl PlantEstimator {
         }
         let i = end - 1;
         let measured = self.history[end].measured;
-        let base = self.params();
+        let base = self.estimated_params();
         let predicted = self.predict(i, &base, self.lag_s);
         let outputs = |x: &StateVector| [x[V], x[OMEGA]];
         let y = outputs(&measured);

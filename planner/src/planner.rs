@@ -65,7 +65,7 @@ pub const RECOVERY_RETURN_S: f64 = 1.0;
 
 /// The funnel's width beyond the start's excess, m: a start on the edge
 /// moving outwards needs room to turn back.
-const RECOVERY_ALLOWANCE_M: f64 = 0.05;
+const RECOVERY_ALLOWANCE_M: f64 = 0.0;
 
 /// A steering angle this close to steady cornering's needs no steer-back
 /// guess (the seed's start differs from the target lane's by 4e-5 rad).
