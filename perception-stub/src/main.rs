@@ -27,7 +27,7 @@ enum CurveTurn {
 
 /// Publish the drivable tube of the seed road (or a variant) over iceoryx2.
 #[derive(Parser)]
-#[command(name = "perception-stub", version)]
+#[command(name = "perception-stub", version, allow_negative_numbers = true)]
 struct Args {
     /// Radius of the host lane's centre, m.
     #[arg(
@@ -69,6 +69,11 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    // Before any iceoryx2 resource: a signal during start-up must not kill
+    // by default and leave half-made services behind.
+    if cis_transport::install_signal_handlers() {
+        return ExitCode::SUCCESS;
+    }
     tracing_subscriber::fmt()
         .with_env_filter(env_filter())
         .with_writer(std::io::stderr)

@@ -7,6 +7,7 @@
 
 pub mod clock;
 pub mod receiver;
+pub mod recovery;
 pub mod sender;
 pub mod services;
 
@@ -42,6 +43,18 @@ impl TransportError {
             reason: format!("{reason:?}"),
         }
     }
+}
+
+/// Installs iceoryx2's SIGINT and SIGTERM handlers now. Call it first in
+/// `main`, before any iceoryx2 resource exists: until then those signals
+/// kill by their default action, which leaves half-created resources behind.
+/// Afterwards a signal only sets a flag, and the WaitSet's next wait returns
+/// `TerminationRequest`, so the process ends normally and drops what it made.
+/// Returns whether a termination was requested while installing (then exit
+/// at once: nothing has been created).
+pub fn install_signal_handlers() -> bool {
+    // The handler is a lazily created singleton: querying it installs it.
+    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
 /// Creates this process's iceoryx2 node. Creation also removes the stale

@@ -8,8 +8,13 @@ use cis_core::wire::{self, SequenceGate, WireMessage};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
+use crate::recovery;
 use crate::services;
 use crate::TransportError;
 
@@ -25,18 +30,51 @@ pub(crate) fn open_topic(
         .as_str()
         .try_into()
         .map_err(|e| TransportError::ipc("service name", topic, e))?;
-    node.service_builder(&name)
-        .publish_subscribe::<[u8]>()
-        // A slow subscriber loses the oldest samples; a publisher never blocks.
-        .enable_safe_overflow(true)
-        .history_size(0)
-        .subscriber_max_buffer_size(services::queue_depth(topic))
-        .subscriber_max_borrowed_samples(2)
-        .max_publishers(services::MAX_PUBLISHERS)
-        .max_subscribers(services::MAX_SUBSCRIBERS)
-        .max_nodes(services::MAX_NODES)
-        .open_or_create()
-        .map_err(|e| TransportError::ipc("service open", topic, e))
+    let open = || {
+        node.service_builder(&name)
+            .publish_subscribe::<[u8]>()
+            // A slow subscriber loses the oldest samples; a publisher never blocks.
+            .enable_safe_overflow(true)
+            .history_size(0)
+            .subscriber_max_buffer_size(services::queue_depth(topic))
+            .subscriber_max_borrowed_samples(2)
+            .max_publishers(services::MAX_PUBLISHERS)
+            .max_subscribers(services::MAX_SUBSCRIBERS)
+            .max_nodes(services::MAX_NODES)
+            .open_or_create()
+    };
+    // The ways 0.10 reports a service whose creator died half-way, depending
+    // on where it died and on timing.
+    let hangs = |e: &PublishSubscribeOpenOrCreateError| {
+        use PublishSubscribeCreateError as C;
+        use PublishSubscribeOpenError as O;
+        use PublishSubscribeOpenOrCreateError as E;
+        matches!(
+            e,
+            E::SystemInFlux
+                | E::PublishSubscribeOpenError(
+                    O::HangsInCreation
+                        | O::DoesNotExist
+                        | O::ServiceInCorruptedState
+                        | O::IsMarkedForDestruction
+                )
+                | E::PublishSubscribeCreateError(
+                    C::HangsInCreation
+                        | C::AlreadyExists
+                        | C::IsBeingCreatedByAnotherInstance
+                        | C::ServiceInCorruptedState
+                )
+        )
+    };
+    with_recovery(
+        node,
+        topic,
+        &name,
+        MessagingPattern::PublishSubscribe,
+        open,
+        hangs,
+    )
+    .map_err(|e| TransportError::ipc("service open", topic, e))
 }
 
 pub(crate) fn open_event(
@@ -48,13 +86,67 @@ pub(crate) fn open_event(
         .as_str()
         .try_into()
         .map_err(|e| TransportError::ipc("service name", topic, e))?;
-    node.service_builder(&name)
-        .event()
-        .max_notifiers(services::MAX_PUBLISHERS)
-        .max_listeners(services::MAX_SUBSCRIBERS)
-        .max_nodes(services::MAX_NODES)
-        .open_or_create()
+    let open = || {
+        node.service_builder(&name)
+            .event()
+            .max_notifiers(services::MAX_PUBLISHERS)
+            .max_listeners(services::MAX_SUBSCRIBERS)
+            .max_nodes(services::MAX_NODES)
+            .open_or_create()
+    };
+    let hangs = |e: &EventOpenOrCreateError| {
+        use EventCreateError as C;
+        use EventOpenError as O;
+        use EventOpenOrCreateError as E;
+        matches!(
+            e,
+            E::SystemInFlux
+                | E::EventOpenError(
+                    O::HangsInCreation
+                        | O::DoesNotExist
+                        | O::ServiceInCorruptedState
+                        | O::IsMarkedForDestruction
+                )
+                | E::EventCreateError(
+                    C::AlreadyExists
+                        | C::IsBeingCreatedByAnotherInstance
+                        | C::ServiceInCorruptedState
+                )
+        )
+    };
+    with_recovery(node, topic, &name, MessagingPattern::Event, open, hangs)
         .map_err(|e| TransportError::ipc("event service open", topic, e))
+}
+
+/// Runs `open`; if it fails as a service does whose creator died while
+/// creating it (see [`crate::recovery`]), removes the orphan if there is one
+/// and opens once more.
+fn with_recovery<T, E: std::fmt::Debug>(
+    node: &Node<ipc::Service>,
+    topic: &str,
+    name: &ServiceName,
+    pattern: MessagingPattern,
+    open: impl Fn() -> Result<T, E>,
+    hangs: impl Fn(&E) -> bool,
+) -> Result<T, E> {
+    match open() {
+        Err(e) if hangs(&e) => {
+            match recovery::remove_orphaned_creation(node, topic, name, pattern) {
+                Ok(found) => tracing::warn!(
+                    service = name.as_str(),
+                    first_error = ?e,
+                    ?found,
+                    "service open failed as if its creator had died; opening again"
+                ),
+                Err(error) => {
+                    tracing::warn!(%error, "could not check the service for a dead creator");
+                    return Err(e);
+                }
+            }
+            open()
+        }
+        result => result,
+    }
 }
 
 /// What a drain found besides valid messages.

@@ -99,6 +99,11 @@ pub struct Sample {
 }
 
 fn main() -> ExitCode {
+    // Before any iceoryx2 resource: a signal during start-up must not kill
+    // by default and leave half-made services behind.
+    if cis_transport::install_signal_handlers() {
+        return ExitCode::SUCCESS;
+    }
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     tracing_subscriber::fmt()
