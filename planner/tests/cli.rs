@@ -103,3 +103,22 @@ fn plot_is_written() {
     assert!(svg.contains("alpha_f"));
     std::fs::remove_file(path).ok();
 }
+
+#[test]
+fn bad_numbers_name_the_flag_the_user_set() {
+    for (args, expected) in [
+        // Negative numbers parse (they are values) and are rejected by value.
+        (vec!["--radius", "-100"], "--radius -100:"),
+        (vec!["--obstacle", "-5"], "--obstacle -5:"),
+        // The tube's end follows from the obstacle: blame the obstacle.
+        (vec!["--obstacle", "200"], "--obstacle 200:"),
+        (vec!["--obstacle", "1e300"], "--obstacle 1e300:"),
+    ] {
+        let out = cis(&[&["plan"], args.as_slice()].concat());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert!(!stderr.contains("end_m"), "{args:?}: {stderr}");
+        assert!(stderr.lines().count() == 1, "{args:?}: {stderr}");
+    }
+}

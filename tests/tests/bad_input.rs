@@ -173,3 +173,35 @@ fn zero_length_and_too_many_quadrangles_are_rejected() {
     );
     row.behaviour = format!("typed errors: \"{zero_err}\"; \"{long_err}\"");
 }
+
+#[test]
+fn a_failed_planner_start_keeps_the_last_audit() {
+    let mut row = FaultRow::new("planner started with bad values (--deadline nan, -5)");
+    let processes = cis_tests::Processes::new("audit-kept");
+    let previous = "{\"cycle\":0}\n";
+    std::fs::write(processes.dir.join("audit.jsonl"), previous).unwrap();
+    let mut messages = Vec::new();
+    for (flag, value) in [
+        ("--deadline", "nan"),
+        ("--deadline", "-5"),
+        ("--max-state-age", "-1"),
+    ] {
+        let out = processes
+            .command("planner")
+            .args(["--lockstep", "--audit", "audit.jsonl", flag, value])
+            .output()
+            .expect("run planner");
+        let stderr = String::from_utf8_lossy(&out.stderr).trim().to_owned();
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {stderr}");
+        // The value as the user typed it (NaN prints in Rust's spelling).
+        let typed = stderr.to_lowercase().contains(&value.to_lowercase());
+        assert!(stderr.contains(flag) && typed, "{stderr}");
+        // Validated before the audit file was touched: the last run's audit stays.
+        assert_eq!(processes.read("audit.jsonl"), previous, "{flag} {value}");
+        messages.push(format!("\"{stderr}\""));
+    }
+    row.behaviour = format!(
+        "refused at start, exit 2, the previous audit file kept whole: {}",
+        messages.join("; ")
+    );
+}

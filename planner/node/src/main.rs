@@ -23,7 +23,7 @@ use tracing_subscriber::Layer;
 
 /// Plan collision-imminent steering each 100 ms cycle over iceoryx2.
 #[derive(Parser)]
-#[command(name = "planner", version)]
+#[command(name = "planner", version, allow_negative_numbers = true)]
 pub struct Args {
     /// Lockstep with `vehicle-sim --lockstep`: plan each cycle with that
     /// cycle's tube, without a deadline unless one is given.
@@ -55,6 +55,11 @@ pub struct Args {
 }
 
 fn main() -> ExitCode {
+    // Before any iceoryx2 resource: a signal during start-up must not kill
+    // by default and leave half-made services behind.
+    if cis_transport::install_signal_handlers() {
+        return ExitCode::SUCCESS;
+    }
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
@@ -66,27 +71,6 @@ fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> Result<(), String> {
-    if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    }
-    let file = std::fs::File::create(&args.audit)
-        .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
-    let (audit_layer, audit) = AuditLayer::new(Box::new(std::io::BufWriter::new(file)));
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    // RUST_LOG filters the log only; the audit layer sees every cycle.
-    tracing_subscriber::registry()
-        .with(
-            tracing_subscriber::fmt::layer()
-                .with_writer(std::io::stderr)
-                // Colours only on a terminal: log files stay plain text.
-                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-                .with_filter(filter),
-        )
-        .with(audit_layer)
-        .init();
-
     for (flag, value) in [
         ("--max-state-age", args.max_state_age),
         ("--max-tube-age", args.max_tube_age),
@@ -104,6 +88,36 @@ fn run(args: &Args) -> Result<(), String> {
         None if args.lockstep => None,
         None => Some(Duration::from_millis(80)),
     };
+    if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    // Opened without truncating: a start that fails below keeps the last
+    // run's audit; it is emptied only once the planner is ready.
+    let file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&args.audit)
+        .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
+    let audit_file = file
+        .try_clone()
+        .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
+    let (audit_layer, audit) = AuditLayer::new(Box::new(std::io::BufWriter::new(file)));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // RUST_LOG filters the log only; the audit layer sees every cycle.
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                // Colours only on a terminal: log files stay plain text.
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+                .with_filter(filter),
+        )
+        .with(audit_layer)
+        .init();
+
     let options = PlannerOptions {
         four_wheel: args.four_wheel,
         solver: args.solver,
@@ -129,6 +143,9 @@ fn run(args: &Args) -> Result<(), String> {
     let _tube_guard = waitset
         .attach_notification(tubes.listener())
         .map_err(|e| format!("{e:?}"))?;
+    audit_file
+        .set_len(0)
+        .map_err(|e| format!("cannot empty {}: {e}", args.audit.display()))?;
     tracing::info!(
         lockstep = args.lockstep,
         deadline_ms = deadline.map(|d| d.as_secs_f64() * 1e3),

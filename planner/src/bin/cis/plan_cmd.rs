@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use cis_core::road::{generate, LaneChangeSide, RoadSpec, Turn};
+use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec, Turn};
 use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO};
 use clap::{Args, ValueEnum};
 
@@ -39,6 +39,8 @@ pub enum CurveTurn {
 }
 
 #[derive(Debug, Args)]
+// Negative numbers are values, rejected by value with the option named.
+#[command(allow_negative_numbers = true)]
 pub struct PlanArgs {
     /// Scenario to plan.
     #[arg(long, value_enum, default_value = "seed")]
@@ -116,7 +118,7 @@ pub fn run(args: &PlanArgs) -> ExitCode {
     let scenario = match generate(&spec, &options.params) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("cis plan: bad scenario: {e}");
+            eprintln!("cis plan: {}", flag_error(&e, &spec));
             return ExitCode::from(2);
         }
     };
@@ -205,4 +207,32 @@ fn args_label(args: &PlanArgs) -> String {
         "{side} change, {road}, obstacle {} m, {steering}",
         args.obstacle
     )
+}
+
+/// A road error in terms of the flag the user set, not the field behind it
+/// (the tube's end follows from `--obstacle`, the radius is `--radius`).
+fn flag_error(error: &RoadError, spec: &RoadSpec) -> String {
+    match error {
+        RoadError::BadParameter { name, value, why } => match *name {
+            "radius_m" => format!("--radius {}: {why}", short(*value)),
+            "obstacle_m" => format!("--obstacle {}: {why}", short(*value)),
+            "end_m" => format!(
+                "--obstacle {}: must lie at least {} m before the end of the tube, at {} m",
+                short(spec.obstacle_m),
+                spec.step_m,
+                spec.end_m
+            ),
+            _ => format!("bad scenario: {error}"),
+        },
+        RoadError::Steady(_) => format!("bad scenario: {error}"),
+    }
+}
+
+/// A number as typed, or in exponent form when it would be long.
+fn short(value: f64) -> String {
+    if value.is_finite() && value.abs() >= 1e6 {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
 }
