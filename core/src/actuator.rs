@@ -26,6 +26,9 @@ impl LagStep {
         }
         let ratio = step_s / lag_s;
         let decay = (-ratio).exp();
+        if decay == 0.0 {
+            return Self::IDEAL; // a lag far below the step
+        }
         // Mean of c + (r - c) exp(-t / tau) over [0, h]: the start rate
         // keeps the fraction (tau / h)(1 - exp(-h / tau)).
         let start_share = -(-ratio).exp_m1() / ratio;

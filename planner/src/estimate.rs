@@ -164,12 +164,8 @@ impl PlantEstimator {
     /// The actuator's actual rates at the start of `cycle`, replaying the
     /// recorded commands through the estimated lag from rest.
     pub fn actuator_rates_at(&self, cycle: u64) -> SteeringRates {
-        let lag = LagStep::new(self.lag_s, self.step_s * self.steps_per_interval as f64);
-        let mut rates = [0.0, 0.0];
-        for o in self.history.iter().filter(|o| o.cycle < cycle) {
-            rates = lag.advance(&rates, &o.command.unwrap_or([0.0, 0.0])).1;
-        }
-        rates
+        let before = self.history.iter().take_while(|o| o.cycle < cycle).count();
+        self.rates_before(before, self.lag_s)
     }
 
     /// A published state at integration step `step` (10 ms steps from the
@@ -181,7 +177,8 @@ impl PlantEstimator {
         self.samples.push((step, *measured));
         let steps = self.steps_per_interval as u64;
         let newest = self.samples.iter().map(|(s, _)| *s).max().unwrap_or(step);
-        self.samples.retain(|(s, _)| s + steps >= newest);
+        self.samples
+            .retain(|(s, _)| s.saturating_add(2 * steps) >= newest);
     }
 
     /// The state to plan `cycle` from: with averaging, the mean of the
@@ -189,8 +186,11 @@ impl PlantEstimator {
     /// by the model under the interval's command; else `measured`.
     pub fn planning_state(&self, cycle: u64, measured: &StateVector) -> StateVector {
         let steps = self.steps_per_interval as u64;
-        let start_step = cycle * steps;
-        let previous = self.history.iter().position(|o| o.cycle + 1 == cycle);
+        let start_step = cycle.saturating_mul(steps);
+        let previous = self
+            .history
+            .iter()
+            .position(|o| o.cycle.checked_add(1) == Some(cycle));
         let command = previous.and_then(|i| self.history[i].command);
         let (Some(i), Some(command), true) = (previous, command, self.options.average_states)
         else {
@@ -218,12 +218,20 @@ impl PlantEstimator {
                 actual = end;
                 x = rk4::step(&params, &x, &mean, self.step_s);
             }
+            if !consistent(&x, measured) {
+                continue; // an outlier, or the model is far off: no averaging
+            }
             for (total, value) in sum.iter_mut().zip(&x) {
                 *total += value;
             }
             count += 1.0;
         }
-        sum.map(|total| total / count)
+        let mean = sum.map(|total| total / count);
+        if mean.iter().all(|v| v.is_finite()) {
+            mean
+        } else {
+            *measured
+        }
     }
 
     /// The command sent for `cycle`.
@@ -245,7 +253,11 @@ impl PlantEstimator {
             Some(o) if o.measured[V].is_nan() => o.measured = *measured,
             Some(_) => return, // a repeated state
             None => {
-                if self.history.last().is_some_and(|o| o.cycle + 1 < cycle) {
+                if self
+                    .history
+                    .last()
+                    .is_some_and(|o| o.cycle.saturating_add(1) < cycle)
+                {
                     self.history.clear(); // a gap: the replay would be wrong
                 }
                 self.push(Observation {
@@ -273,7 +285,7 @@ impl PlantEstimator {
     /// One interval simulated from observation `i`'s state under its command.
     fn predict(&self, i: usize, params: &VehicleParams, lag_s: f64) -> StateVector {
         let start = &self.history[i];
-        let command = start.command.unwrap_or([0.0, 0.0]);
+        let command = self.command_of(i);
         let lag = LagStep::new(lag_s, self.step_s);
         let mut actual = self.rates_before(i, lag_s);
         let mut x = start.measured;
@@ -288,41 +300,57 @@ impl PlantEstimator {
     /// The actual rates at observation `i`'s start for lag `lag_s`.
     fn rates_before(&self, i: usize, lag_s: f64) -> SteeringRates {
         let lag = LagStep::new(lag_s, self.step_s * self.steps_per_interval as f64);
-        self.history[..i].iter().fold([0.0, 0.0], |rates, o| {
-            lag.advance(&rates, &o.command.unwrap_or([0.0, 0.0])).1
-        })
+        let mut rates = [0.0, 0.0];
+        for j in 0..i {
+            rates = lag.advance(&rates, &self.command_of(j)).1;
+        }
+        rates
+    }
+
+    /// The command in force during observation `j`'s interval: its own, or
+    /// (none recorded: a lost cycle) the last one before, which the plant
+    /// holds; rest before the first.
+    fn command_of(&self, j: usize) -> SteeringRates {
+        self.history[..=j]
+            .iter()
+            .rev()
+            .find_map(|o| o.command)
+            .unwrap_or([0.0, 0.0])
     }
 
     /// The lag on a 5 ms grid whose replay best fits the measured front
     /// steering increments.
     fn fit_lag(&mut self) {
-        let informative = self
-            .history
-            .windows(2)
-            .filter(|w| w[0].command.is_some() && w[0].measured[DELTA_F].is_finite())
-            .count();
-        if informative < 1 {
+        // Only intervals with both ends measured and the steering moving
+        // tell lags apart; without one the current lag stays.
+        let informative = self.history.windows(2).any(|w| {
+            w[0].measured[DELTA_F].is_finite()
+                && w[1].measured[DELTA_F].is_finite()
+                && w[0].command.is_some_and(|c| c[0] != 0.0)
+        });
+        if !informative {
             return;
         }
-        let interval_s = self.step_s * self.steps_per_interval as f64;
-        let candidates = (self.options.lag_max_s / 0.005).round() as usize;
-        let mut best = (f64::INFINITY, self.lag_s);
-        for k in 0..=candidates {
-            let lag_s = k as f64 * 0.005;
+        let error_of = |lag_s: f64| {
+            let interval_s = self.step_s * self.steps_per_interval as f64;
             let step = LagStep::new(lag_s, interval_s);
             let mut rates = [0.0, 0.0];
             let mut error = 0.0;
-            for o in self.history.windows(2) {
-                let Some(command) = o[0].command else {
-                    continue;
-                };
-                let (mean, end) = step.advance(&rates, &command);
+            for (j, o) in self.history.windows(2).enumerate() {
+                let (mean, end) = step.advance(&rates, &self.command_of(j));
                 rates = end;
                 let increment = o[1].measured[DELTA_F] - o[0].measured[DELTA_F];
                 if increment.is_finite() {
                     error += (increment - mean[0] * interval_s).powi(2);
                 }
             }
+            error
+        };
+        let candidates = (self.options.lag_max_s.clamp(0.0, 0.5) / 0.005).round() as usize;
+        let mut best = (error_of(self.lag_s), self.lag_s);
+        for k in 0..=candidates {
+            let lag_s = k as f64 * 0.005;
+            let error = error_of(lag_s);
             if error < best.0 {
                 best = (error, lag_s);
             }
@@ -336,7 +364,7 @@ impl PlantEstimator {
         let Some(end) = self.history.iter().position(|o| o.cycle == cycle) else {
             return;
         };
-        if end == 0 || self.history[end - 1].command.is_none() {
+        if end == 0 || self.history[end - 1].cycle + 1 != cycle {
             return;
         }
         let i = end - 1;
@@ -380,6 +408,21 @@ impl PlantEstimator {
     }
 }
 
+/// Whether a sample carried to the cycle's start agrees with the state
+/// measured there, to well beyond the noise the estimator assumes.
+fn consistent(carried: &StateVector, measured: &StateVector) -> bool {
+    use cis_core::state::{PSI, X, Y};
+    let position_m = (carried[X] - measured[X]).hypot(carried[Y] - measured[Y]);
+    position_m < 0.2
+        && (carried[PSI] - measured[PSI]).abs() < 0.02
+        && (carried[V] - measured[V]).abs() < 0.2
+        && (carried[OMEGA] - measured[OMEGA]).abs() < 0.05
+}
+
+/// Innovations beyond this many standard deviations (chi-square with two
+/// degrees of freedom, 5 sigma) are outliers: the update skips them.
+const INNOVATION_GATE_SQUARED: f64 = 25.0;
+
 /// `theta += K r`, `P = (I - K J) P` with `K = P J' (J P J' + R)^-1`.
 fn kalman_update(
     theta: &mut [f64; 2],
@@ -410,6 +453,12 @@ fn kalman_update(
         [s[1][1] / det, -s[0][1] / det],
         [-s[1][0] / det, s[0][0] / det],
     ];
+    let r = residual;
+    let mahalanobis = r[0] * (s_inv[0][0] * r[0] + s_inv[0][1] * r[1])
+        + r[1] * (s_inv[1][0] * r[0] + s_inv[1][1] * r[1]);
+    if !(mahalanobis <= INNOVATION_GATE_SQUARED) {
+        return;
+    }
     let k = mul(&pjt, &s_inv);
     for r in 0..2 {
         theta[r] += k[r][0] * residual[0] + k[r][1] * residual[1];

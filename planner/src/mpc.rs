@@ -1,6 +1,7 @@
 //! The receding-horizon loop's decision logic, free of any transport: one
 //! call per 100 ms planning cycle turns the newest state and tube into a
-//! steering command. It never commands from a plan the verifier rejected:
+//! steering command. It never commands a plan the verifier rejected as a
+//! plan:
 //! it uses this cycle's verified plan, else the previous verified plan
 //! shifted, else an explicit fallback (hold the lane, brake). Where no plan
 //! holds every constraint from the car's state (it is outside the tube, or
@@ -21,7 +22,7 @@ use cis_core::wire::CommandKind;
 use cis_core::{DrivableTube, TubeError};
 
 use crate::error::PlanError;
-use crate::estimate::{EstimatorOptions, PlantEstimator};
+use crate::estimate::PlantEstimator;
 use crate::ipopt::SolveStatus;
 use crate::plan::Plan;
 use crate::planner::Planner;
@@ -108,7 +109,8 @@ impl MpcController {
     /// [`EstimatorOptions::average_states`]).
     pub fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
         let steps = self.planner.options().horizon.steps_per_interval as u64;
-        self.estimator.observe_sample(cycle * steps, measured);
+        self.estimator
+            .observe_sample(cycle.saturating_mul(steps), measured);
         self.estimator.observe(cycle, measured);
         self.estimator.planning_state(cycle, measured)
     }
@@ -166,13 +168,23 @@ impl MpcController {
     ) -> StateVector {
         let options = self.planner.options();
         let horizon = &options.horizon;
-        let lag = LagStep::new(options.robust.actuator_lag_s, horizon.step_s());
+        let (params, lag_s) = if self.estimating() {
+            (self.estimator.params(), self.estimator.lag_s())
+        } else {
+            (options.params, options.robust.actuator_lag_s)
+        };
+        let lag = LagStep::new(lag_s, horizon.step_s());
         let mut actual = self.estimator.actuator_rates_at(cycle);
         (0..horizon.steps_per_interval).fold(*state, |x, _| {
             let (mean, end) = lag.advance(&actual, rates);
             actual = end;
-            rk4::step(&options.params, &x, &mean, horizon.step_s())
+            rk4::step(&params, &x, &mean, horizon.step_s())
         })
+    }
+
+    fn estimating(&self) -> bool {
+        let estimation = self.planner.options().robust.estimation;
+        estimation.friction || estimation.lag
     }
 
     /// Bounds each solve's time (the cycle's deadline).
@@ -287,7 +299,7 @@ impl MpcController {
         }
         self.triggered = true;
         let started = Instant::now();
-        if self.planner.options().robust.estimation != EstimatorOptions::OFF {
+        if self.estimating() {
             let (params, lag_s) = (self.estimator.params(), self.estimator.lag_s());
             self.planner.set_model(params, lag_s);
         }
@@ -354,8 +366,17 @@ impl MpcController {
         started: Instant,
     ) {
         decision.failure = Some(error.to_string());
+        // Recover where no plan holds every constraint from here: the car
+        // outside the tube, a problem the solver calls infeasible, or a
+        // converged point the verifier rejects. A solver that failed or
+        // was cut leaves the previous plan shifted in charge.
         let recoverable = match &error {
-            PlanError::Infeasible { status, .. } => *status != SolveStatus::DeadlineExceeded,
+            PlanError::Infeasible { status, .. } => matches!(
+                status,
+                SolveStatus::InfeasibleProblemDetected
+                    | SolveStatus::Succeeded
+                    | SolveStatus::SolvedToAcceptableLevel
+            ),
             PlanError::InvalidTube(TubeError::StartOutside { .. }) => true,
             _ => false,
         };
@@ -429,7 +450,7 @@ impl MpcController {
             }
             Err(PlanError::Infeasible {
                 status, rejected, ..
-            }) if recovery_usable(&rejected) => {
+            }) if status != SolveStatus::DeadlineExceeded && recovery_usable(&rejected) => {
                 decision.kind = CommandKind::Recovery;
                 decision.rates = rejected.controls[0];
                 decision.brake_request = true;

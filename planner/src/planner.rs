@@ -63,8 +63,9 @@ enum TubeMode {
 /// tube, s.
 pub const RECOVERY_RETURN_S: f64 = 1.0;
 
-/// The funnel's width beyond the start's excess, m: a start on the edge
-/// moving outwards needs room to turn back.
+/// The funnel's width beyond the start's excess, m. Zero: with room
+/// beyond it, recovery plans rode the funnel's edge outwards and the
+/// excess grew from cycle to cycle.
 const RECOVERY_ALLOWANCE_M: f64 = 0.0;
 
 /// A steering angle this close to steady cornering's needs no steer-back

@@ -96,6 +96,8 @@ impl Loop {
             self.controller.reset();
         }
         if state.cycle_start {
+            // Every cycle-start state, planned from or not (idempotent).
+            self.controller.observe(state.cycle, &state.state);
             self.pending = Some(state);
         } else {
             // 10 ms publications: the estimator averages them.
