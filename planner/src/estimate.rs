@@ -456,7 +456,7 @@ fn kalman_update(
     let r = residual;
     let mahalanobis = r[0] * (s_inv[0][0] * r[0] + s_inv[0][1] * r[1])
         + r[1] * (s_inv[1][0] * r[0] + s_inv[1][1] * r[1]);
-    if !(mahalanobis <= INNOVATION_GATE_SQUARED) {
+    if mahalanobis.is_nan() || mahalanobis > INNOVATION_GATE_SQUARED {
         return;
     }
     let k = mul(&pjt, &s_inv);
