@@ -62,7 +62,7 @@ fn a_small_d1_campaign_writes_every_file_and_replays_a_run() {
         let peak = line["peak_slip_deg"].as_f64().unwrap();
         assert!(peak.is_finite() && peak > 0.0, "{line}");
         let commands = &line["metrics"]["commands"];
-        let total: u64 = ["plan", "shifted", "fallback", "cruise"]
+        let total: u64 = ["plan", "shifted", "fallback", "cruise", "recovery"]
             .iter()
             .map(|k| commands[k].as_u64().unwrap())
             .sum();

@@ -1,12 +1,17 @@
 //! The three processes over real iceoryx2 shared memory, closing the loop.
 
 use cis_core::road::{generate, RoadSpec};
-use cis_planner::{Planner, PlannerOptions};
+use cis_planner::{Planner, PlannerOptions, RobustOptions};
 use cis_tests::closed_loop;
 
+/// The open-loop plan with the planner process's default (robust) options.
 fn open_loop_peak_deg() -> f64 {
-    let scenario = generate(&RoadSpec::default(), &PlannerOptions::default().params).unwrap();
-    let mut planner = Planner::new(PlannerOptions::default()).unwrap();
+    let options = PlannerOptions {
+        robust: RobustOptions::CLOSED_LOOP,
+        ..PlannerOptions::default()
+    };
+    let scenario = generate(&RoadSpec::default(), &options.params).unwrap();
+    let mut planner = Planner::new(options).unwrap();
     planner
         .solve(&scenario.initial_state, &scenario.tube, None)
         .unwrap()
@@ -121,6 +126,8 @@ fn ctrl_c_stops_every_process_and_leaves_no_node_behind() {
 
 #[test]
 fn plant_with_ten_percent_less_friction() {
+    // The planner at its defaults (robust planning: back-off, estimated
+    // grip); with --robust off this plant leaves the tube (README).
     let run = closed_loop(
         "mismatch",
         &[],
@@ -131,15 +138,25 @@ fn plant_with_ten_percent_less_friction() {
         .as_bool()
         .expect("the sim judged the run");
     println!("mu 0.72 in the plant, 0.8 in the planner: inside tube = {inside}, actual peak slip {:.3} deg", run.trajectory["peak_slip_deg"].as_f64().unwrap());
-    assert_eq!(run.sim_exit, Some(if inside { 0 } else { 1 }));
-    // Whatever the outcome, only verified plans (or their shifts) were commanded.
+    assert!(
+        inside,
+        "the robust planner keeps the car inside: {}",
+        run.sim_stdout
+    );
+    assert_eq!(run.sim_exit, Some(0));
     assert_eq!(run.audit.len(), 31, "one audit line per cycle");
     for line in &run.audit {
         assert!(
-            line["kind"] == "plan" || line["kind"] == "shifted" || line["kind"] == "fallback",
+            ["plan", "shifted", "fallback", "recovery"].contains(&line["kind"].as_str().unwrap()),
             "{line}"
         );
     }
+    // The estimator found the plant's grip (the audit logs the model planned with).
+    let last = run.audit.last().unwrap();
+    let mu = last["model_mu_front"]
+        .as_f64()
+        .expect("the audit logs the model");
+    assert!((mu - 0.72).abs() < 0.03, "estimated {mu}, plant 0.72");
 }
 
 #[test]

@@ -140,10 +140,20 @@ fn an_obstacle_too_close_is_infeasible_not_a_plan() {
             let started = std::time::Instant::now();
             let decision = mpc.cycle(0, &close.initial_state, &close.tube, true);
             let cycle_ms = started.elapsed().as_secs_f64() * 1e3;
-            assert_eq!(decision.kind, cis_core::wire::CommandKind::Fallback);
+            // No plan holds every constraint: the soft-constrained recovery
+            // (or, without time for it, the fallback), braking, never a plan.
+            assert!(
+                matches!(
+                    decision.kind,
+                    cis_core::wire::CommandKind::Recovery | cis_core::wire::CommandKind::Fallback
+                ),
+                "{:?}",
+                decision.kind
+            );
             assert!(decision.brake_request && decision.plan.is_none());
             row.behaviour = format!(
-                "no plan: the MPC cycle that meets it commands the flagged fallback ({cycle_ms:.0} ms with the 80 ms deadline, IPOPT {}); without a deadline IPOPT gives up after {} iterations, {:.0} ms, and the verifier rejects its point ({reason})",
+                "no plan: the MPC cycle that meets it commands a flagged {:?} with a brake request ({cycle_ms:.0} ms with the 80 ms deadline, status {}); without a deadline IPOPT gives up after {} iterations, {:.0} ms, and the verifier rejects its point ({reason})",
+                decision.kind,
                 decision.status,
                 rejected.info.iterations,
                 rejected.info.solve_time_s * 1e3
