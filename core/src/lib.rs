@@ -23,6 +23,7 @@ pub mod road;
 pub mod sensor;
 pub mod state;
 pub mod steady;
+pub mod text;
 pub mod tube;
 pub mod verify;
 pub mod wire;

@@ -1,6 +1,7 @@
 //! The tube generator's library: which tube to publish at a given time,
 //! from the road options or a scenario file. No transport here.
 
+use cis_core::text::line_and_column;
 use std::borrow::Cow;
 use std::path::Path;
 
@@ -120,19 +121,6 @@ pub fn read_scenario(path: &Path) -> Result<ScenarioFile, ScenarioError> {
             ),
         }
     })
-}
-
-/// 1-based line and column of byte `offset` in `text`.
-fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
-    // Never slice inside a character: the file is outside data.
-    let end = (0..=offset.min(text.len()))
-        .rev()
-        .find(|&i| text.is_char_boundary(i))
-        .unwrap_or(0);
-    let before = &text[..end];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, column)
 }
 
 /// How far the published tube reaches past the obstacle, m: the car re-plans

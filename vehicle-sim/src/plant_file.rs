@@ -2,6 +2,7 @@
 //! `[actuator]`, `[sensor]` and `[sensor.sigma]`, every field optional and
 //! unknown ones refused. Errors name the file, line, column and field.
 
+use cis_core::text::line_and_column;
 use std::path::Path;
 
 use serde::Deserialize;
@@ -149,17 +150,4 @@ pub fn read_plant_file(path: &Path) -> Result<Inputs, ConfigError> {
         }
     }
     Ok(inputs)
-}
-
-/// 1-based line and column of byte `offset` in `text`.
-fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
-    // Never slice inside a character: the file is outside data.
-    let end = (0..=offset.min(text.len()))
-        .rev()
-        .find(|&i| text.is_char_boundary(i))
-        .unwrap_or(0);
-    let before = &text[..end];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, column)
 }

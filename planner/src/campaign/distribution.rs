@@ -7,6 +7,7 @@
 //! or not: changing one parameter's distribution leaves the others' draws
 //! of a run as they were.
 
+use cis_core::text::line_and_column;
 use std::path::Path;
 
 use serde::de::{self, MapAccess, Visitor};
@@ -454,19 +455,6 @@ impl PlantDraw {
         params.rear_tire.friction_mu *= self.rear_friction_scale;
         params
     }
-}
-
-/// 1-based line and column of byte `offset` in `text`.
-fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
-    // Never slice inside a character: the file is outside data.
-    let end = (0..=offset.min(text.len()))
-        .rev()
-        .find(|&i| text.is_char_boundary(i))
-        .unwrap_or(0);
-    let before = &text[..end];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, column)
 }
 
 #[cfg(test)]
