@@ -90,3 +90,55 @@ impl RobustArgs {
         Ok(options)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        robust: RobustArgs,
+    }
+
+    fn parse(args: &[&str]) -> RobustArgs {
+        Cli::try_parse_from(std::iter::once("test").chain(args.iter().copied()))
+            .expect("parses")
+            .robust
+    }
+
+    #[test]
+    fn defaults_are_the_closed_loop_options() {
+        assert_eq!(parse(&[]).options().unwrap(), RobustOptions::CLOSED_LOOP);
+        assert_eq!(
+            parse(&["--robust", "off"]).options().unwrap(),
+            RobustOptions::OFF
+        );
+        let lagged = parse(&["--robust", "off", "--model-actuator-lag", "100"]);
+        assert_eq!(lagged.options().unwrap().actuator_lag_s, 0.1);
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_flag() {
+        let error = parse(&["--tube-margin=-0.1"]).options().unwrap_err();
+        assert!(
+            error.contains("--tube-margin") && error.contains("-0.1"),
+            "{error}"
+        );
+        let error = parse(&["--model-actuator-lag", "NaN"])
+            .options()
+            .unwrap_err();
+        assert!(error.contains("--model-actuator-lag"), "{error}");
+    }
+
+    #[test]
+    fn replay_flags_reproduce_the_options() {
+        let args = parse(&["--tube-margin", "0.12", "--estimate", "off"]);
+        let flags = args.replay_flags();
+        let words: Vec<&str> = flags.split_whitespace().collect();
+        let again = parse(&words);
+        assert_eq!(again.options().unwrap(), args.options().unwrap());
+        assert!(parse(&[]).replay_flags().is_empty());
+    }
+}
