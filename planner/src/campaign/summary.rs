@@ -114,6 +114,7 @@ pub struct Summary {
     pub commands_plan: u64,
     pub commands_shifted: u64,
     pub commands_fallback: u64,
+    pub commands_recovery: u64,
     pub brake_requests: u64,
     /// Indices of the worst runs, worst first (see [`severity_order`]).
     pub worst: Vec<u64>,
@@ -214,6 +215,7 @@ impl Summary {
             commands_plan: total(&|r| r.metrics.commands.plan),
             commands_shifted: total(&|r| r.metrics.commands.shifted),
             commands_fallback: total(&|r| r.metrics.commands.fallback),
+            commands_recovery: total(&|r| r.metrics.commands.recovery),
             brake_requests: total(&|r| r.metrics.commands.brake_requests),
             worst: sorted.iter().take(5).map(|r| r.index).collect(),
             by_mu: binned(records, mu_range, MU_BINS, |r| r.plant.friction_mu),
@@ -250,12 +252,13 @@ impl Summary {
         );
         let _ = writeln!(
             out,
-            "\nSmallest body clearance: road edges {:.3} m, obstacle {:.3} m (negative = overlap).\nCommands: {} plan, {} shifted, {} fallback; {} brake requests.",
+            "\nSmallest body clearance: road edges {:.3} m, obstacle {:.3} m (negative = overlap).\nCommands: {} plan, {} shifted, {} fallback, {} recovery; {} brake requests.",
             self.min_body_road_clearance_m,
             self.min_body_obstacle_clearance_m,
             self.commands_plan,
             self.commands_shifted,
             self.commands_fallback,
+            self.commands_recovery,
             self.brake_requests
         );
         for (title, bins, unit) in [
@@ -276,7 +279,7 @@ impl Summary {
         }
         let _ = writeln!(
             out,
-            "\n## Worst runs\n\n| run | verdict | mu | lag, ms | peak slip, deg | CG outside, m | body-road, m | body-obstacle, m | spin | plan/shifted/fallback |\n|---|---|---|---|---|---|---|---|---|---|"
+            "\n## Worst runs\n\n| run | verdict | mu | lag, ms | peak slip, deg | CG outside, m | body-road, m | body-obstacle, m | spin | plan/shifted/fallback/recovery |\n|---|---|---|---|---|---|---|---|---|---|"
         );
         for &index in &self.worst {
             let Some(r) = records.iter().find(|r| r.index == index) else {
@@ -285,7 +288,7 @@ impl Summary {
             let m = &r.metrics;
             let _ = writeln!(
                 out,
-                "| {} | {} | {:.3} | {:.1} | {:.3} | {:.4} | {:.3} | {:.3} | {} | {}/{}/{} |",
+                "| {} | {} | {:.3} | {:.1} | {:.3} | {:.4} | {:.3} | {:.3} | {} | {}/{}/{}/{} |",
                 r.index,
                 if r.passed { "pass" } else { "FAIL" },
                 r.plant.friction_mu,
@@ -297,7 +300,8 @@ impl Summary {
                 if m.spin { "yes" } else { "no" },
                 m.commands.plan,
                 m.commands.shifted,
-                m.commands.fallback
+                m.commands.fallback,
+                m.commands.recovery
             );
         }
         let failures: Vec<&RunRecord> = records.iter().filter(|r| !r.passed).collect();

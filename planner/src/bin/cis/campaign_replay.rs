@@ -70,7 +70,7 @@ pub fn replay(
     }
     let m = &record.metrics;
     println!(
-        "cis campaign: run {index} {}: peak slip {:.3} deg (front {:.3}, rear {:.3}); CG outside the tube by {:.4} m; body clearance road {:.3} m, obstacle {:.3} m; spin {}; commands {} plan, {} shifted, {} fallback, {} brake requests",
+        "cis campaign: run {index} {}: peak slip {:.3} deg (front {:.3}, rear {:.3}); CG outside the tube by {:.4} m; body clearance road {:.3} m, obstacle {:.3} m; spin {}; commands {} plan, {} shifted, {} fallback, {} recovery, {} brake requests",
         if record.passed { "passed" } else { "FAILED" },
         m.peak_slip_deg(),
         m.peak_front_slip_deg,
@@ -82,6 +82,7 @@ pub fn replay(
         m.commands.plan,
         m.commands.shifted,
         m.commands.fallback,
+        m.commands.recovery,
         m.commands.brake_requests,
     );
     println!(
