@@ -34,6 +34,11 @@ pub struct RobustArgs {
     /// online from the state stream, and plan with the estimates.
     #[arg(long, value_enum, default_value = "on")]
     pub estimate: Toggle,
+    /// With --estimate on: plan with the estimated friction less this many
+    /// standard deviations of its uncertainty, in [0, 3]: cautious while
+    /// the estimate is young, the estimate itself once it has converged.
+    #[arg(long, value_name = "SIGMAS", default_value_t = EstimatorOptions::ON.friction_confidence_sigmas)]
+    pub grip_confidence: f64,
 }
 
 impl RobustArgs {
@@ -60,6 +65,9 @@ impl RobustArgs {
         if self.estimate == Toggle::Off {
             flags.push_str(" --estimate off");
         }
+        if self.grip_confidence != EstimatorOptions::ON.friction_confidence_sigmas {
+            flags.push_str(&format!(" --grip-confidence {}", self.grip_confidence));
+        }
         flags
     }
 
@@ -69,6 +77,7 @@ impl RobustArgs {
             ("--tube-margin", self.tube_margin, 1.0),
             ("--margin-growth", self.margin_growth, 3.0),
             ("--model-actuator-lag", self.model_actuator_lag, 500.0),
+            ("--grip-confidence", self.grip_confidence, 3.0),
         ];
         for (flag, value, max) in checks {
             if !(value.is_finite() && (0.0..=max).contains(&value)) {
@@ -86,6 +95,8 @@ impl RobustArgs {
         options.actuator_lag_s = self.model_actuator_lag * 1e-3;
         if self.estimate == Toggle::Off {
             options.estimation = EstimatorOptions::OFF;
+        } else {
+            options.estimation.friction_confidence_sigmas = self.grip_confidence;
         }
         Ok(options)
     }

@@ -20,6 +20,7 @@ use cis_core::wire::CommandKind;
 use cis_core::DrivableTube;
 
 use crate::campaign::metrics::CommandCounts;
+use crate::estimate::ModelEstimate;
 use crate::mpc::MpcController;
 use crate::{Plan, PlanError, Planner, PlannerOptions, RobustOptions, SolverKind};
 
@@ -92,6 +93,8 @@ pub struct CycleRecord {
     pub status: String,
     /// Why the cycle has no verified plan of its own.
     pub failure: Option<String>,
+    /// The estimator's belief the cycle planned with.
+    pub model: ModelEstimate,
 }
 
 /// A run: the true state at every 10 ms step (the sim's samples) and the cycles.
@@ -168,13 +171,14 @@ pub fn run(
             brake_request: decision.brake_request,
             status: decision.status,
             failure: decision.failure,
+            model: controller.estimator().estimate(),
         });
         for _ in 0..STEPS_PER_CYCLE {
             car.advance(STEP_S);
             step += 1;
             trace.true_states.push(*car.state());
             let published = sensor(step, &car.sensed_state());
-            if step % STEPS_PER_CYCLE == 0 {
+            if step.is_multiple_of(STEPS_PER_CYCLE) {
                 measured = published;
             } else {
                 controller.observe_sample(step, &published);

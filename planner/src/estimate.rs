@@ -1,31 +1,41 @@
 //! Online estimation of what the planner's model gets wrong, from the
 //! state stream: the grip of each axle (a friction coefficient that also
-//! absorbs mass, inertia and tire-shape errors, since at small slips the
-//! lateral force scales with it) and the steering actuator's lag. Each
-//! cycle compares where the model says the car should be, from the last
-//! cycle's measured state under the command it was given, with where it
-//! is measured; the planner then plans with the estimates.
+//! absorbs tire-shape errors, since the lateral force scales with it), the
+//! yaw inertia the tires act against (with the axle loads following the
+//! mass, a heavier car turns like a lighter yaw inertia), and the steering
+//! actuator's lag. Each cycle compares where the model says the car
+//! should be, from the last cycle's measured state under the command it
+//! was given, with where it is measured; the planner then plans with the
+//! estimates.
 //!
-//! The grip is a two-parameter Kalman update on the lateral velocity and
-//! yaw rate (forward-difference sensitivities of one interval's
-//! simulation); the lag is the best fit of the measured steering-angle
-//! increments over the run's commands, searched on a grid.
+//! The grip and inertia are a joint extended Kalman filter with the lateral
+//! velocity and yaw rate, stepped with every published state
+//! ([`grip_filter`]); the lag is the best fit of the measured
+//! steering-angle increments over the run's commands, searched on a grid.
 
 use cis_core::actuator::LagStep;
 use cis_core::rk4;
 use cis_core::state::{StateVector, SteeringRates, DELTA_F, OMEGA, V};
 use cis_core::{Horizon, VehicleParams};
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
+
+mod grip_filter;
+use grip_filter::{FilterNoise, GripFilter};
 
 /// What to estimate, and the noise the estimator assumes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EstimatorOptions {
     /// Estimate each axle's friction coefficient.
     pub friction: bool,
+    /// Estimate the effective yaw inertia.
+    pub yaw_inertia: bool,
     /// Estimate the steering actuator's lag.
     pub lag: bool,
     /// Prior standard deviation of each axle's friction coefficient.
     pub friction_prior_sigma: f64,
+    /// Prior standard deviation of the yaw inertia, relative to the model's.
+    pub yaw_inertia_prior_sigma: f64,
     /// Largest lag the search considers, s.
     pub lag_max_s: f64,
     /// Measurement noise of the lateral velocity, m/s, and of the yaw rate, rad/s.
@@ -44,8 +54,10 @@ pub struct EstimatorOptions {
 impl EstimatorOptions {
     pub const OFF: Self = Self {
         friction: false,
+        yaw_inertia: false,
         lag: false,
         friction_prior_sigma: 0.15,
+        yaw_inertia_prior_sigma: 0.15,
         lag_max_s: 0.1,
         noise_v_m_s: 0.03,
         noise_omega_rad_s: 0.005,
@@ -55,15 +67,52 @@ impl EstimatorOptions {
 
     pub const ON: Self = Self {
         friction: true,
+        yaw_inertia: true,
         lag: true,
         average_states: true,
         friction_confidence_sigmas: 0.0,
         ..Self::OFF
     };
+
+    /// The filter's prior covariance: a parameter that is not estimated
+    /// has none, so no update moves it.
+    fn prior_covariance(&self) -> Covariance {
+        let mu = if self.friction {
+            self.friction_prior_sigma.powi(2)
+        } else {
+            0.0
+        };
+        let inertia = if self.yaw_inertia {
+            self.yaw_inertia_prior_sigma.powi(2)
+        } else {
+            0.0
+        };
+        Covariance::from_diagonal(&Grip::new(mu, mu, inertia))
+    }
 }
+
+/// What the estimator believes of the car, for reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModelEstimate {
+    pub mu_front: f64,
+    pub mu_rear: f64,
+    pub yaw_inertia_kg_m2: f64,
+    pub actuator_lag_s: f64,
+}
+
+/// The filtered parameters: front and rear friction coefficients, and the
+/// yaw inertia relative to the model's.
+type Grip = SVector<f64, 3>;
+type Covariance = SMatrix<f64, 3, 3>;
+const MU_FRONT: usize = 0;
+const MU_REAR: usize = 1;
+const INERTIA_SCALE: usize = 2;
 
 /// The range an estimated friction coefficient is kept in.
 pub const FRICTION_RANGE: (f64, f64) = (0.3, 1.5);
+
+/// The range the estimated yaw inertia is kept in, relative to the model's.
+pub const YAW_INERTIA_SCALE_RANGE: (f64, f64) = (0.5, 2.0);
 
 /// Commands kept for the actuator's replay: older ones have decayed.
 const HISTORY_CYCLES: usize = 60;
@@ -85,8 +134,7 @@ pub struct PlantEstimator {
     history: Vec<Observation>,
     /// Published states since the last cycle's start, by 10 ms step.
     samples: Vec<(u64, StateVector)>,
-    friction: [f64; 2],
-    covariance: [[f64; 2]; 2],
+    filter: GripFilter,
     lag_s: f64,
     /// Lag a caller configured (the start of the search, and the value
     /// when the lag is not estimated).
@@ -100,7 +148,6 @@ impl PlantEstimator {
         horizon: &Horizon,
         lag_s: f64,
     ) -> Self {
-        let sigma2 = options.friction_prior_sigma.powi(2);
         Self {
             options,
             nominal,
@@ -108,11 +155,7 @@ impl PlantEstimator {
             steps_per_interval: horizon.steps_per_interval,
             history: Vec::new(),
             samples: Vec::new(),
-            friction: [
-                nominal.front_tire.friction_mu,
-                nominal.rear_tire.friction_mu,
-            ],
-            covariance: [[sigma2, 0.0], [0.0, sigma2]],
+            filter: GripFilter::new(nominal_grip(&nominal), options.prior_covariance()),
             lag_s,
             configured_lag_s: lag_s,
         }
@@ -120,41 +163,52 @@ impl PlantEstimator {
 
     /// Forgets the run (a new plant).
     pub fn reset(&mut self) {
-        let sigma2 = self.options.friction_prior_sigma.powi(2);
         self.history.clear();
         self.samples.clear();
-        self.friction = [
-            self.nominal.front_tire.friction_mu,
-            self.nominal.rear_tire.friction_mu,
-        ];
-        self.covariance = [[sigma2, 0.0], [0.0, sigma2]];
+        self.filter = GripFilter::new(nominal_grip(&self.nominal), self.options.prior_covariance());
         self.lag_s = self.configured_lag_s;
     }
 
     /// The model to plan with: the estimated grip, less the configured
-    /// share of its uncertainty.
+    /// share of its uncertainty, and the estimated yaw inertia.
     pub fn params(&self) -> VehicleParams {
         let k = self.options.friction_confidence_sigmas;
-        let mut params = self.nominal;
-        let low = |axle: usize| {
-            let mu = self.friction[axle] - k * self.covariance[axle][axle].max(0.0).sqrt();
-            mu.clamp(FRICTION_RANGE.0, FRICTION_RANGE.1)
-        };
-        params.front_tire.friction_mu = low(0);
-        params.rear_tire.friction_mu = low(1);
-        params
+        let mut cautious = self.filter.grip();
+        let covariance = self.filter.grip_covariance();
+        for axle in [MU_FRONT, MU_REAR] {
+            cautious[axle] -= k * covariance[(axle, axle)].max(0.0).sqrt();
+        }
+        self.params_for(&clamped(cautious))
     }
 
     /// The estimate itself (for the sensitivities and the audit).
     fn estimated_params(&self) -> VehicleParams {
-        let mut params = self.nominal;
-        params.front_tire.friction_mu = self.friction[0];
-        params.rear_tire.friction_mu = self.friction[1];
-        params
+        self.params_for(&self.filter.grip())
     }
 
+    fn params_for(&self, grip: &Grip) -> VehicleParams {
+        params_with(&self.nominal, grip)
+    }
+
+    /// The estimated friction coefficients, front and rear.
     pub fn friction(&self) -> [f64; 2] {
-        self.friction
+        let grip = self.filter.grip();
+        [grip[MU_FRONT], grip[MU_REAR]]
+    }
+
+    pub fn estimate(&self) -> ModelEstimate {
+        let [mu_front, mu_rear] = self.friction();
+        ModelEstimate {
+            mu_front,
+            mu_rear,
+            yaw_inertia_kg_m2: self.yaw_inertia_kg_m2(),
+            actuator_lag_s: self.lag_s,
+        }
+    }
+
+    /// The estimated effective yaw inertia, kg m^2.
+    pub fn yaw_inertia_kg_m2(&self) -> f64 {
+        self.nominal.yaw_inertia_kg_m2 * self.filter.grip()[INERTIA_SCALE]
     }
 
     pub fn lag_s(&self) -> f64 {
@@ -175,6 +229,9 @@ impl PlantEstimator {
             return;
         }
         self.samples.push((step, *measured));
+        if self.options.friction || self.options.yaw_inertia {
+            self.filter_sample(step, measured);
+        }
         let steps = self.steps_per_interval as u64;
         let newest = self.samples.iter().map(|(s, _)| *s).max().unwrap_or(step);
         self.samples
@@ -270,9 +327,6 @@ impl PlantEstimator {
         if self.options.lag {
             self.fit_lag();
         }
-        if self.options.friction {
-            self.update_friction(cycle);
-        }
     }
 
     fn push(&mut self, observation: Observation) {
@@ -280,21 +334,6 @@ impl PlantEstimator {
         if self.history.len() > HISTORY_CYCLES {
             self.history.remove(0);
         }
-    }
-
-    /// One interval simulated from observation `i`'s state under its command.
-    fn predict(&self, i: usize, params: &VehicleParams, lag_s: f64) -> StateVector {
-        let start = &self.history[i];
-        let command = self.command_of(i);
-        let lag = LagStep::new(lag_s, self.step_s);
-        let mut actual = self.rates_before(i, lag_s);
-        let mut x = start.measured;
-        for _ in 0..self.steps_per_interval {
-            let (mean, end) = lag.advance(&actual, &command);
-            actual = end;
-            x = rk4::step(params, &x, &mean, self.step_s);
-        }
-        x
     }
 
     /// The actual rates at observation `i`'s start for lag `lag_s`.
@@ -358,54 +397,77 @@ impl PlantEstimator {
         self.lag_s = best.1;
     }
 
-    /// The Kalman update of both axles' friction from the interval that
-    /// ended at `cycle`'s start.
-    fn update_friction(&mut self, cycle: u64) {
-        let Some(end) = self.history.iter().position(|o| o.cycle == cycle) else {
-            return;
+    /// Steps the grip filter to the published state at `step` and
+    /// updates it with that state; a first sample, or one after a gap of
+    /// more than an interval, restarts the filter's v and omega there.
+    fn filter_sample(&mut self, step: u64, measured: &StateVector) {
+        let noise = FilterNoise {
+            measurement: [self.options.noise_v_m_s, self.options.noise_omega_rad_s],
+            process: FILTER_PROCESS_NOISE,
         };
-        if end == 0 || self.history[end - 1].cycle + 1 != cycle {
-            return;
+        let last = match self.filter.last_step() {
+            Some(last) if step <= last => return, // a repeat or a late sample
+            Some(last) if step - last <= self.steps_per_interval as u64 => last,
+            _ => return self.filter.restart(step, measured, &noise),
+        };
+        let nominal = self.nominal;
+        for s in last..step {
+            let Some(rates) = self.mean_rates_over_step(s) else {
+                return self.filter.restart(step, measured, &noise);
+            };
+            let step_s = self.step_s;
+            self.filter.predict(
+                |x, grip| rk4::step(&params_with(&nominal, grip), x, &rates, step_s),
+                &noise,
+            );
         }
-        let i = end - 1;
-        let measured = self.history[end].measured;
-        let base = self.estimated_params();
-        let predicted = self.predict(i, &base, self.lag_s);
-        let outputs = |x: &StateVector| [x[V], x[OMEGA]];
-        let y = outputs(&measured);
-        let y_hat = outputs(&predicted);
-        if !(y.iter().chain(&y_hat).all(|v| v.is_finite())) {
-            return;
-        }
-        let epsilon = 0.01;
-        let mut jacobian = [[0.0; 2]; 2]; // d output / d friction
-        for axle in 0..2 {
-            let mut params = base;
-            if axle == 0 {
-                params.front_tire.friction_mu += epsilon;
-            } else {
-                params.rear_tire.friction_mu += epsilon;
-            }
-            let shifted = outputs(&self.predict(i, &params, self.lag_s));
-            for row in 0..2 {
-                jacobian[row][axle] = (shifted[row] - y_hat[row]) / epsilon;
-            }
-        }
-        let noise = [
-            2.0 * self.options.noise_v_m_s.powi(2),
-            2.0 * self.options.noise_omega_rad_s.powi(2),
-        ];
-        kalman_update(
-            &mut self.friction,
-            &mut self.covariance,
-            &jacobian,
-            &[y[0] - y_hat[0], y[1] - y_hat[1]],
-            &noise,
-        );
-        for mu in &mut self.friction {
-            *mu = mu.clamp(FRICTION_RANGE.0, FRICTION_RANGE.1);
-        }
+        self.filter.update(measured, &noise);
+        self.filter.clamp_grip(clamped);
     }
+
+    /// The actuator's mean rates over 10 ms step `step` (from the run's
+    /// start) under the estimated lag; `None` before the first command.
+    fn mean_rates_over_step(&self, step: u64) -> Option<SteeringRates> {
+        let steps = self.steps_per_interval as u64;
+        let cycle = step / steps;
+        let j = self.history.iter().rposition(|o| o.cycle <= cycle)?;
+        let command = self.command_of(j);
+        let lag = LagStep::new(self.lag_s, self.step_s);
+        let mut actual = self.rates_before(j, self.lag_s);
+        for _ in 0..step - cycle * steps {
+            actual = lag.advance(&actual, &command).1;
+        }
+        Some(lag.advance(&actual, &command).0)
+    }
+}
+
+/// Process noise of the grip filter per step: v (m/s), omega (rad/s), each
+/// friction coefficient and the inertia scale.
+const FILTER_PROCESS_NOISE: [f64; 5] = [3e-3, 1.5e-3, 2e-4, 2e-4, 2e-4];
+
+fn params_with(nominal: &VehicleParams, grip: &Grip) -> VehicleParams {
+    let mut params = *nominal;
+    params.front_tire.friction_mu = grip[MU_FRONT];
+    params.rear_tire.friction_mu = grip[MU_REAR];
+    params.yaw_inertia_kg_m2 = nominal.yaw_inertia_kg_m2 * grip[INERTIA_SCALE];
+    params
+}
+
+fn nominal_grip(nominal: &VehicleParams) -> Grip {
+    Grip::new(
+        nominal.front_tire.friction_mu,
+        nominal.rear_tire.friction_mu,
+        1.0,
+    )
+}
+
+fn clamped(mut grip: Grip) -> Grip {
+    for axle in [MU_FRONT, MU_REAR] {
+        grip[axle] = grip[axle].clamp(FRICTION_RANGE.0, FRICTION_RANGE.1);
+    }
+    grip[INERTIA_SCALE] =
+        grip[INERTIA_SCALE].clamp(YAW_INERTIA_SCALE_RANGE.0, YAW_INERTIA_SCALE_RANGE.1);
+    grip
 }
 
 /// Whether a sample carried to the cycle's start agrees with the state
@@ -417,53 +479,4 @@ fn consistent(carried: &StateVector, measured: &StateVector) -> bool {
         && (carried[PSI] - measured[PSI]).abs() < 0.02
         && (carried[V] - measured[V]).abs() < 0.2
         && (carried[OMEGA] - measured[OMEGA]).abs() < 0.05
-}
-
-/// Innovations beyond this many standard deviations (chi-square with two
-/// degrees of freedom, 5 sigma) are outliers: the update skips them.
-const INNOVATION_GATE_SQUARED: f64 = 25.0;
-
-/// `theta += K r`, `P = (I - K J) P` with `K = P J' (J P J' + R)^-1`.
-fn kalman_update(
-    theta: &mut [f64; 2],
-    p: &mut [[f64; 2]; 2],
-    j: &[[f64; 2]; 2],
-    residual: &[f64; 2],
-    noise: &[f64; 2],
-) {
-    let mul = |a: &[[f64; 2]; 2], b: &[[f64; 2]; 2]| {
-        let mut out = [[0.0; 2]; 2];
-        for r in 0..2 {
-            for c in 0..2 {
-                out[r][c] = a[r][0] * b[0][c] + a[r][1] * b[1][c];
-            }
-        }
-        out
-    };
-    let transpose = |a: &[[f64; 2]; 2]| [[a[0][0], a[1][0]], [a[0][1], a[1][1]]];
-    let pjt = mul(p, &transpose(j));
-    let mut s = mul(j, &pjt);
-    s[0][0] += noise[0];
-    s[1][1] += noise[1];
-    let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
-    if !(det.is_finite() && det.abs() > 1e-300) {
-        return;
-    }
-    let s_inv = [
-        [s[1][1] / det, -s[0][1] / det],
-        [-s[1][0] / det, s[0][0] / det],
-    ];
-    let r = residual;
-    let mahalanobis = r[0] * (s_inv[0][0] * r[0] + s_inv[0][1] * r[1])
-        + r[1] * (s_inv[1][0] * r[0] + s_inv[1][1] * r[1]);
-    if mahalanobis.is_nan() || mahalanobis > INNOVATION_GATE_SQUARED {
-        return;
-    }
-    let k = mul(&pjt, &s_inv);
-    for r in 0..2 {
-        theta[r] += k[r][0] * residual[0] + k[r][1] * residual[1];
-    }
-    let kj = mul(&k, j);
-    let i_minus = [[1.0 - kj[0][0], -kj[0][1]], [-kj[1][0], 1.0 - kj[1][1]]];
-    *p = mul(&i_minus, p);
 }

@@ -88,7 +88,7 @@ impl Sim {
             header: self.sender.next_header(),
             sim_time_ns: self.step * 10_000_000,
             state: measured,
-            cycle_start: self.step % STATES_PER_CYCLE == 0,
+            cycle_start: self.step.is_multiple_of(STATES_PER_CYCLE),
             cycle: self.cycle(),
             applied_command: self.last_command.map(|c| c.header.sequence),
             command_stale: self.plant.command_stale(),
@@ -132,7 +132,7 @@ impl Sim {
     fn advance(&mut self) -> Result<(), String> {
         self.plant.advance(STATE_PERIOD_S);
         self.step += 1;
-        if self.step % STATES_PER_CYCLE == 0 {
+        if self.step.is_multiple_of(STATES_PER_CYCLE) {
             if let Some(command) = self.schedule.start_cycle(self.cycle()) {
                 self.apply(command);
             }

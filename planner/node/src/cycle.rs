@@ -172,6 +172,7 @@ impl Loop {
         state.state = self.controller.observe(state.cycle, &state.state);
         let estimator = self.controller.estimator();
         let (friction, lag_s) = (estimator.friction(), estimator.lag_s());
+        let yaw_inertia_kg_m2 = estimator.yaw_inertia_kg_m2();
         let span = tracing::info_span!(
             "cycle",
             cycle = state.cycle,
@@ -190,6 +191,7 @@ impl Loop {
             // The model planned with (estimated online unless --estimate off).
             model_mu_front = friction[0],
             model_mu_rear = friction[1],
+            model_yaw_inertia_kg_m2 = yaw_inertia_kg_m2,
             model_actuator_lag_ms = lag_s * 1e3,
         );
         let entered = span.enter();

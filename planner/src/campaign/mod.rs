@@ -9,6 +9,7 @@ pub mod summary;
 
 use serde::{Deserialize, Serialize};
 
+use crate::estimate::ModelEstimate;
 use distribution::PlantDraw;
 use metrics::{Criteria, RunMetrics};
 
@@ -33,6 +34,8 @@ pub struct RunRecord {
     pub criteria: Criteria,
     pub peak_slip_deg: f64,
     pub metrics: RunMetrics,
+    /// What the planner's estimator believed at the run's end.
+    pub final_estimate: ModelEstimate,
     /// The command that replays this run alone.
     pub replay: String,
 }

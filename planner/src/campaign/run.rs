@@ -206,6 +206,7 @@ impl CampaignSetup {
             criteria: metrics.criteria(),
             peak_slip_deg: metrics.peak_slip_deg(),
             metrics,
+            final_estimate: controller.estimator().estimate(),
             replay: self.replay_command(index, replay_out),
         };
         Ok(RunOutcome {

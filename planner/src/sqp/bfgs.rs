@@ -74,7 +74,7 @@ impl DampedBfgs {
     /// block at `initial_scale`.
     pub fn shift(&mut self, block: usize, initial_scale: f64) {
         let n = self.n;
-        if block < 2 || n % block != 0 {
+        if block < 2 || !n.is_multiple_of(block) {
             return;
         }
         self.previous.copy_from_slice(&self.matrix);

@@ -98,7 +98,7 @@ impl QpRows {
                 };
                 (r >= block_start + per_point_shift).then(|| r - per_point_shift)
             } else if r < layout.terminal_start {
-                ((r - layout.angle_start) % layout.intervals != 0).then(|| r - 1)
+                (!(r - layout.angle_start).is_multiple_of(layout.intervals)).then(|| r - 1)
             } else {
                 Some(r)
             }

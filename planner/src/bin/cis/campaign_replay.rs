@@ -49,6 +49,7 @@ pub fn replay(
                 "brake_request": c.brake_request,
                 "rates_rad_s": c.rates,
                 "measured": c.measured,
+                "model": c.model,
             })
         })
         .collect();
