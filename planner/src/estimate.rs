@@ -443,7 +443,7 @@ impl PlantEstimator {
 
 /// Process noise of the grip filter per step: v (m/s), omega (rad/s), each
 /// friction coefficient and the inertia scale.
-const FILTER_PROCESS_NOISE: [f64; 5] = [3e-3, 1.5e-3, 2e-4, 2e-4, 2e-4];
+const FILTER_PROCESS_NOISE: [f64; 5] = [1e-3, 5e-4, 2e-4, 2e-4, 2e-4];
 
 fn params_with(nominal: &VehicleParams, grip: &Grip) -> VehicleParams {
     let mut params = *nominal;

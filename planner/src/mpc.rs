@@ -184,7 +184,7 @@ impl MpcController {
 
     fn estimating(&self) -> bool {
         let estimation = self.planner.options().robust.estimation;
-        estimation.friction || estimation.lag
+        estimation.friction || estimation.yaw_inertia || estimation.lag
     }
 
     /// Bounds each solve's time (the cycle's deadline).

@@ -78,6 +78,25 @@ fn the_estimator_finds_the_plants_grip_and_lag() {
 }
 
 #[test]
+fn the_estimator_finds_a_heavy_cars_effective_yaw_inertia() {
+    // 15 % heavier (the axle loads follow) with 15 % less yaw inertia: the
+    // tires turn it as a car of the model's mass with this inertia.
+    let mut plant = VehicleParams::default().with_mass(1982.0 * 1.15);
+    plant.yaw_inertia_kg_m2 *= 0.85;
+    let effective_kg_m2 = plant.yaw_inertia_kg_m2 / 1.15;
+    let outcome = closed_loop(RobustOptions::CLOSED_LOOP, plant, 0.0);
+    let estimated = outcome.controller.estimator().yaw_inertia_kg_m2();
+    assert!(
+        (estimated / effective_kg_m2 - 1.0).abs() < 0.03,
+        "estimated yaw inertia {estimated} kg m^2, effective {effective_kg_m2}"
+    );
+    for mu in outcome.controller.estimator().friction() {
+        assert!((mu - 0.8).abs() < 0.02, "estimated friction {mu}, plant 0.8");
+    }
+    assert!(outcome.worst_outside_m <= 0.01, "{} m outside", outcome.worst_outside_m);
+}
+
+#[test]
 fn the_robust_planner_keeps_a_low_grip_lagging_car_inside() {
     let plant = VehicleParams::default().with_friction(0.6);
     let exact = closed_loop(RobustOptions::OFF, plant, 0.03);
