@@ -39,6 +39,11 @@ pub struct RobustArgs {
     /// the estimate is young, the estimate itself once it has converged.
     #[arg(long, value_name = "SIGMAS", default_value_t = EstimatorOptions::ON.friction_confidence_sigmas)]
     pub grip_confidence: f64,
+    /// With --estimate on: plan with a friction estimate that has fallen
+    /// from the model's value this many times further below it, fading as
+    /// the estimate converges, in [0, 3] (0 = the estimate itself).
+    #[arg(long, value_name = "K", default_value_t = EstimatorOptions::ON.friction_lead)]
+    pub grip_lead: f64,
 }
 
 impl RobustArgs {
@@ -68,6 +73,9 @@ impl RobustArgs {
         if self.grip_confidence != EstimatorOptions::ON.friction_confidence_sigmas {
             flags.push_str(&format!(" --grip-confidence {}", self.grip_confidence));
         }
+        if self.grip_lead != EstimatorOptions::ON.friction_lead {
+            flags.push_str(&format!(" --grip-lead {}", self.grip_lead));
+        }
         flags
     }
 
@@ -78,6 +86,7 @@ impl RobustArgs {
             ("--margin-growth", self.margin_growth, 3.0),
             ("--model-actuator-lag", self.model_actuator_lag, 500.0),
             ("--grip-confidence", self.grip_confidence, 3.0),
+            ("--grip-lead", self.grip_lead, 3.0),
         ];
         for (flag, value, max) in checks {
             if !(value.is_finite() && (0.0..=max).contains(&value)) {
@@ -97,6 +106,7 @@ impl RobustArgs {
             options.estimation = EstimatorOptions::OFF;
         } else {
             options.estimation.friction_confidence_sigmas = self.grip_confidence;
+            options.estimation.friction_lead = self.grip_lead;
         }
         Ok(options)
     }

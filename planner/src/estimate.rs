@@ -49,6 +49,12 @@ pub struct EstimatorOptions {
     /// its uncertainty: pessimistic while the estimate is young (the big
     /// steering comes first), the estimate itself once it has converged.
     pub friction_confidence_sigmas: f64,
+    /// Plan with the friction estimate moved further below the prior by
+    /// this multiple of its drop from the prior, fading as its uncertainty
+    /// shrinks: a young estimate falling from the prior is still on its
+    /// way down, and the early, large steering needs the grip the car has.
+    /// An estimate at or above the prior (the nominal car) is planned as is.
+    pub friction_lead: f64,
 }
 
 impl EstimatorOptions {
@@ -63,6 +69,7 @@ impl EstimatorOptions {
         noise_omega_rad_s: 0.005,
         average_states: false,
         friction_confidence_sigmas: 0.0,
+        friction_lead: 0.0,
     };
 
     pub const ON: Self = Self {
@@ -71,6 +78,7 @@ impl EstimatorOptions {
         lag: true,
         average_states: true,
         friction_confidence_sigmas: 0.0,
+        friction_lead: 1.0,
         ..Self::OFF
     };
 
@@ -170,13 +178,18 @@ impl PlantEstimator {
     }
 
     /// The model to plan with: the estimated grip, less the configured
-    /// share of its uncertainty, and the estimated yaw inertia.
+    /// share of its uncertainty and its lead, and the estimated yaw inertia.
     pub fn params(&self) -> VehicleParams {
         let k = self.options.friction_confidence_sigmas;
         let mut cautious = self.filter.grip();
         let covariance = self.filter.grip_covariance();
+        let lead = self.options.friction_lead;
+        let prior = nominal_grip(&self.nominal);
         for axle in [MU_FRONT, MU_REAR] {
-            cautious[axle] -= k * covariance[(axle, axle)].max(0.0).sqrt();
+            let sigma = covariance[(axle, axle)].max(0.0).sqrt();
+            cautious[axle] -= k * sigma;
+            let fade = (sigma / self.options.friction_prior_sigma).min(1.0);
+            cautious[axle] -= lead * (prior[axle] - self.filter.grip()[axle]).max(0.0) * fade;
         }
         self.params_for(&clamped(cautious))
     }
