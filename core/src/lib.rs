@@ -11,6 +11,7 @@
 
 pub mod actuator;
 pub mod body;
+pub mod braking;
 pub mod horizon;
 pub mod jitter;
 pub mod lane;
@@ -28,6 +29,7 @@ pub mod tube;
 pub mod verify;
 pub mod wire;
 
+pub use braking::{braking_avoids, BrakingModel, BrakingVerdict, Encounter};
 pub use horizon::Horizon;
 pub use lane::LaneCentre;
 pub use params::{SteeringLimits, TireParams, VehicleParams};
