@@ -162,6 +162,23 @@ impl RoadSpec {
         }
     }
 
+    /// The spec at `speed_m_s`, its tube long enough for the car's reach
+    /// over `horizon_s` (the planner refuses a shorter one); the seed's
+    /// length is kept where it already covers the reach.
+    pub fn at_speed(self, speed_m_s: f64, horizon_s: f64) -> Self {
+        // A few stations beyond the reach: the start is measured from the CG.
+        let reach_m = speed_m_s * horizon_s + 5.0 * self.step_m;
+        Self {
+            speed_m_s,
+            end_m: if reach_m.is_finite() {
+                self.end_m.max(reach_m)
+            } else {
+                self.end_m
+            },
+            ..self
+        }
+    }
+
     fn check(&self) -> Result<(), RoadError> {
         let bad = |name, value, why| Err(RoadError::BadParameter { name, value, why });
         if let Some(r) = self.radius_m {
@@ -385,6 +402,17 @@ mod tests {
             ..spec
         };
         assert!(left_curve.target_offset_m() < 0.0);
+    }
+
+    #[test]
+    fn a_faster_car_gets_a_tube_that_covers_its_reach() {
+        let seed = RoadSpec::default();
+        assert_eq!(seed.clone().at_speed(35.0, 3.0), seed);
+        let fast = seed.clone().at_speed(60.0, 3.0);
+        assert_eq!(fast.speed_m_s, 60.0);
+        let scenario = generate(&fast, &VehicleParams::default()).unwrap();
+        scenario.tube.check_start([0.0, 0.0], 180.0, 0.0).unwrap();
+        assert!(fast.end_m > seed.end_m);
     }
 
     #[test]

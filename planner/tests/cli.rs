@@ -81,6 +81,7 @@ fn bad_flags_are_explained() {
         "--radius",
         "--straight",
         "--obstacle",
+        "--speed",
         "--objective",
         "--json",
         "--plot",
@@ -113,6 +114,13 @@ fn bad_numbers_name_the_flag_the_user_set() {
         // The tube's end follows from the obstacle: blame the obstacle.
         (vec!["--obstacle", "200"], "--obstacle 200:"),
         (vec!["--obstacle", "1e300"], "--obstacle 1e300:"),
+        (vec!["--speed", "0"], "--speed 0: must be in [5, 70] m/s"),
+        (vec!["--speed", "NaN"], "--speed NaN:"),
+        // In range, but faster than the tires can hold the curve.
+        (
+            vec!["--speed", "65", "--radius", "300"],
+            "--speed 65: no steady cornering",
+        ),
     ] {
         let out = cis(&[&["plan"], args.as_slice()].concat());
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -121,4 +129,31 @@ fn bad_numbers_name_the_flag_the_user_set() {
         assert!(!stderr.contains("end_m"), "{args:?}: {stderr}");
         assert!(stderr.lines().count() == 1, "{args:?}: {stderr}");
     }
+}
+
+#[test]
+fn speed_sets_the_initial_state_and_the_plan_is_verified() {
+    let out = cis(&["plan", "--speed", "25", "--robust", "off", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["feasible"], true);
+    assert_eq!(v["initial_state"][3], 25.0);
+    // The fastest speed in range gets a tube long enough for its reach.
+    let out = cis(&[
+        "plan",
+        "--speed",
+        "60",
+        "--straight",
+        "--robust",
+        "off",
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("too short"), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["initial_state"][3], 60.0);
 }

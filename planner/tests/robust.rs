@@ -91,9 +91,16 @@ fn the_estimator_finds_a_heavy_cars_effective_yaw_inertia() {
         "estimated yaw inertia {estimated} kg m^2, effective {effective_kg_m2}"
     );
     for mu in outcome.controller.estimator().friction() {
-        assert!((mu - 0.8).abs() < 0.02, "estimated friction {mu}, plant 0.8");
+        assert!(
+            (mu - 0.8).abs() < 0.02,
+            "estimated friction {mu}, plant 0.8"
+        );
     }
-    assert!(outcome.worst_outside_m <= 0.01, "{} m outside", outcome.worst_outside_m);
+    assert!(
+        outcome.worst_outside_m <= 0.01,
+        "{} m outside",
+        outcome.worst_outside_m
+    );
 }
 
 #[test]

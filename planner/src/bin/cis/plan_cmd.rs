@@ -69,6 +69,10 @@ pub struct PlanArgs {
     /// Distance to the obstacle along the host lane's centre, m.
     #[arg(long, value_name = "M", default_value_t = 55.0)]
     obstacle: f64,
+    /// The car's speed, m/s, in [5, 70] (the tube grows to cover its reach;
+    /// the curve must be one the tires can hold at this speed).
+    #[arg(long, value_name = "M/S", default_value_t = 35.0)]
+    speed: f64,
     /// How the peak slip is minimised.
     #[arg(long, value_enum, default_value = "epigraph")]
     objective: Objective,
@@ -89,6 +93,10 @@ pub struct PlanArgs {
 }
 
 pub fn run(args: &PlanArgs) -> ExitCode {
+    if let Err(e) = check_speed("--speed", args.speed) {
+        eprintln!("cis plan: {e}");
+        return ExitCode::from(2);
+    }
     let spec = RoadSpec {
         radius_m: (!args.straight).then_some(args.radius),
         turn: match args.turn {
@@ -126,6 +134,7 @@ pub fn run(args: &PlanArgs) -> ExitCode {
             Objective::Ks => 3000,
         })
         .build();
+    let spec = spec.at_speed(args.speed, options.horizon.duration_s());
     let scenario = match generate(&spec, &options.params) {
         Ok(s) => s,
         Err(e) => {
@@ -215,8 +224,8 @@ fn args_label(args: &PlanArgs) -> String {
         Side::Inside => "inside",
     };
     format!(
-        "{side} change, {road}, obstacle {} m, {steering}",
-        args.obstacle
+        "{side} change, {road}, obstacle {} m, {} m/s, {steering}",
+        args.obstacle, args.speed
     )
 }
 
@@ -235,12 +244,29 @@ fn flag_error(error: &RoadError, spec: &RoadSpec) -> String {
             ),
             _ => format!("bad scenario: {error}"),
         },
-        RoadError::Steady(_) => format!("bad scenario: {error}"),
+        RoadError::Steady(inner) => format!("--speed {}: {inner}", short(spec.speed_m_s)),
+    }
+}
+
+/// The speeds a plan is made for, m/s: a car in traffic, up to well past
+/// motorway limits.
+pub const SPEED_RANGE_M_S: (f64, f64) = (5.0, 70.0);
+
+/// `flag`'s speed checked against [`SPEED_RANGE_M_S`].
+pub fn check_speed(flag: &str, speed: f64) -> Result<(), String> {
+    let (low, high) = SPEED_RANGE_M_S;
+    if speed.is_finite() && (low..=high).contains(&speed) {
+        Ok(())
+    } else {
+        Err(format!(
+            "{flag} {}: must be in [{low}, {high}] m/s",
+            short(speed)
+        ))
     }
 }
 
 /// A number as typed, or in exponent form when it would be long.
-fn short(value: f64) -> String {
+pub fn short(value: f64) -> String {
     if value.is_finite() && value.abs() >= 1e6 {
         format!("{value:e}")
     } else {
