@@ -17,6 +17,9 @@ use crate::params::{VehicleParams, GRAVITY_M_S2};
 pub const MAX_FRICTION_MU: f64 = 2.0;
 /// Upper bound of the accepted brake delay, s.
 pub const MAX_DELAY_S: f64 = 2.0;
+/// The default brake delay, s: a hydraulic brake's pressure build-up
+/// under an automatic emergency-braking command, as a dead time.
+pub const DEFAULT_DELAY_S: f64 = 0.2;
 
 /// A braking input outside its documented range, named by its field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -35,6 +35,10 @@ pub enum LaneChangeSide {
     Inside,
 }
 
+/// The car speeds the tools accept, m/s (as `vehicle-sim --speed`): a car
+/// in traffic, up to well past motorway limits.
+pub const SPEED_RANGE_M_S: (f64, f64) = (5.0, 70.0);
+
 /// Geometry of the generated road and tube.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoadSpec {

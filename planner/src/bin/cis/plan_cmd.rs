@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec, Turn};
+use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec, Turn, SPEED_RANGE_M_S};
 use cis_planner::cli::RobustArgs;
 use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO};
 use clap::{Args, ValueEnum};
@@ -247,10 +247,6 @@ fn flag_error(error: &RoadError, spec: &RoadSpec) -> String {
         RoadError::Steady(inner) => format!("--speed {}: {inner}", short(spec.speed_m_s)),
     }
 }
-
-/// The speeds a plan is made for, m/s: a car in traffic, up to well past
-/// motorway limits.
-pub const SPEED_RANGE_M_S: (f64, f64) = (5.0, 70.0);
 
 /// `flag`'s speed checked against [`SPEED_RANGE_M_S`].
 pub fn check_speed(flag: &str, speed: f64) -> Result<(), String> {

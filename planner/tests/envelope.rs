@@ -1,0 +1,90 @@
+//! The CIS envelope through the library: the seed's point sits where the
+//! paper puts it, a far obstacle is left to the brakes, and the parallel
+//! run puts every cell where the grid says.
+
+use cis_core::braking::DEFAULT_DELAY_S;
+use cis_core::road::LaneChangeSide;
+use cis_planner::envelope::{
+    braking_boundary_m, run_envelope, solve_cell, CellSetup, Grid, MapKey,
+};
+
+fn setup() -> CellSetup {
+    CellSetup::seed(1.0, DEFAULT_DELAY_S).expect("the seed's set-up")
+}
+
+#[test]
+fn the_seed_point_is_inside_the_braking_distance_but_steering_is_feasible() {
+    let setup = setup();
+    let mut planner = setup.planner(false).expect("planner");
+    let road = (Some(500.0), LaneChangeSide::Outside);
+    let cell = solve_cell(&mut planner, &setup, road, 55.0, 35.0).expect("cell");
+    // Braking alone does not avoid it: 0.2 s at 35 m/s plus 35^2 / (2 * 0.8 * 9.81)
+    // is 85.05 m, from a front bumper 2.46 m ahead of the CG.
+    assert!(!cell.braking.avoids, "{:?}", cell.braking);
+    let needed_m = 35.0 * DEFAULT_DELAY_S + 35.0 * 35.0 / (2.0 * 0.8 * 9.81);
+    assert!((cell.braking.margin_m - (55.0 - 2.46 - needed_m)).abs() < 1e-9);
+    assert!(braking_boundary_m(&setup, 35.0).unwrap() > 55.0);
+    // Steering is: the verifier accepts the plan, below the paper's "about 3 degrees".
+    assert!(cell.feasible, "{cell:?}");
+    let peak = cell.peak_slip_deg.expect("a verified plan's peak");
+    assert!(peak > 0.0 && peak < 3.0, "{peak}");
+}
+
+#[test]
+fn a_far_obstacle_is_avoided_by_braking() {
+    let setup = setup();
+    let mut planner = setup.planner(false).expect("planner");
+    let road = (Some(500.0), LaneChangeSide::Outside);
+    let cell = solve_cell(&mut planner, &setup, road, 100.0, 20.0).expect("cell");
+    assert!(cell.braking.avoids, "{:?}", cell.braking);
+    // 100 - 2.46 - (20 * 0.2 + 400 / 15.696) = 68.06 m to spare.
+    assert!(
+        (cell.braking.margin_m - 68.056).abs() < 1e-3,
+        "{:?}",
+        cell.braking
+    );
+    assert!(braking_boundary_m(&setup, 20.0).unwrap() < 100.0);
+}
+
+#[test]
+fn the_parallel_run_puts_every_cell_in_its_place() {
+    let setup = setup();
+    let grid = Grid {
+        distances_m: vec![30.0, 55.0],
+        speeds_m_s: vec![30.0, 35.0],
+    };
+    let maps = [MapKey {
+        radius_m: Some(500.0),
+        side: LaneChangeSide::Outside,
+        four_wheel: false,
+    }];
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let progress = |_: &cis_planner::envelope::CellResult| {
+        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    };
+    let result = run_envelope(&setup, &maps, &grid, 2, &progress).expect("envelope");
+    assert_eq!(done.into_inner(), 4);
+    assert_eq!(result.len(), 1);
+    let cells = &result[0].cells;
+    let places: Vec<(f64, f64)> = cells.iter().map(|c| (c.distance_m, c.speed_m_s)).collect();
+    assert_eq!(
+        places,
+        [(30.0, 30.0), (55.0, 30.0), (30.0, 35.0), (55.0, 35.0)]
+    );
+    // Plans stop existing well before 30 m at these speeds; 55 m has one.
+    assert!(!cells[0].feasible && !cells[2].feasible, "{cells:?}");
+    assert!(cells[0].peak_slip_deg.is_none() && cells[0].reason.is_some());
+    assert!(cells[1].feasible && cells[3].feasible, "{cells:?}");
+    // A lone solve of a cell gives what the parallel run gave.
+    let mut planner = setup.planner(false).unwrap();
+    let alone = solve_cell(
+        &mut planner,
+        &setup,
+        (Some(500.0), LaneChangeSide::Outside),
+        55.0,
+        35.0,
+    )
+    .unwrap();
+    assert_eq!(alone.feasible, cells[3].feasible);
+    assert_eq!(alone.peak_slip_deg, cells[3].peak_slip_deg);
+}
