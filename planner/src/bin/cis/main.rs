@@ -4,6 +4,8 @@ mod campaign_cmd;
 mod campaign_plant;
 mod campaign_plot;
 mod campaign_replay;
+mod envelope_cmd;
+mod envelope_plot;
 mod plan_cmd;
 mod plot;
 mod report;
@@ -25,6 +27,8 @@ enum Command {
     Plan(plan_cmd::PlanArgs),
     /// Monte Carlo robustness campaign: seeded closed loops over a plant distribution.
     Campaign(campaign_cmd::CampaignArgs),
+    /// Map feasibility and peak slip over obstacle distance x speed, with the braking-only boundary.
+    Envelope(envelope_cmd::EnvelopeArgs),
     /// Summarise a planner audit file: p50/p90/p99/max per stage and per hop, deadline misses.
     Audit(AuditArgs),
 }
@@ -77,5 +81,6 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Audit(args) => audit(&args),
         Command::Campaign(args) => campaign_cmd::run(&args),
+        Command::Envelope(args) => envelope_cmd::run(&args),
     }
 }
