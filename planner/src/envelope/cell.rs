@@ -41,6 +41,13 @@ impl CellSetup {
         })
     }
 
+    /// The same set-up solved by `solver` (IPOPT cross-checks the SQP's
+    /// edge of the envelope, slowly).
+    pub fn with_solver(mut self, solver: SolverKind) -> Self {
+        self.options.solver = solver;
+        self
+    }
+
     /// A planner for front-only or four-wheel steering.
     pub fn planner(&self, four_wheel: bool) -> Result<Planner, PlanError> {
         let mut options = self.options.clone();

@@ -11,6 +11,7 @@ use cis_core::road::{LaneChangeSide, RoadSpec, SPEED_RANGE_M_S};
 use cis_planner::envelope::{
     braking_boundary_m, run_envelope, Axis, CellResult, CellSetup, EnvelopeMap, Grid, MapKey,
 };
+use cis_planner::SolverKind;
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
@@ -73,6 +74,10 @@ pub struct EnvelopeArgs {
     /// Share of the planner's friction (mu g) the brakes use, in (0, 1].
     #[arg(long, value_name = "F", default_value_t = 1.0)]
     brake_fraction: f64,
+    /// The NLP solver: the SQP (the default, as `cis plan`) or IPOPT, much
+    /// slower, to cross-check the SQP where plans stop existing.
+    #[arg(long, value_enum, default_value = "sqp")]
+    solver: SolverKind,
     /// Parallel solves [default: the number of cores].
     #[arg(long, value_name = "J")]
     jobs: Option<usize>,
@@ -104,6 +109,7 @@ fn parse_radius(text: &str) -> Result<Radius, String> {
 #[derive(Serialize)]
 struct Report<'a> {
     grid: &'a Grid,
+    solver: SolverKind,
     braking: &'a cis_core::braking::BrakingModel,
     /// From the CG to the front bumper, m: braking must stop the bumper.
     front_bumper_m: f64,
@@ -187,7 +193,7 @@ fn maps(args: &EnvelopeArgs) -> Vec<MapKey> {
 
 /// The braking set-up's errors in terms of the flags.
 fn setup(args: &EnvelopeArgs) -> Result<CellSetup, String> {
-    CellSetup::seed(args.brake_fraction, args.brake_delay).map_err(|e| {
+    let setup = CellSetup::seed(args.brake_fraction, args.brake_delay).map_err(|e| {
         if e.starts_with("delay_s") {
             format!("--brake-delay {}: must be in [0, 2] s", args.brake_delay)
         } else if e.starts_with("deceleration_fraction") {
@@ -198,7 +204,8 @@ fn setup(args: &EnvelopeArgs) -> Result<CellSetup, String> {
         } else {
             e
         }
-    })
+    })?;
+    Ok(setup.with_solver(args.solver))
 }
 
 fn envelope(args: &EnvelopeArgs) -> Result<(), String> {
@@ -280,6 +287,7 @@ fn write_outputs(
     }
     let report = Report {
         grid,
+        solver: setup.options.solver,
         braking: &setup.braking,
         front_bumper_m: braking_boundary_m(setup, 0.0)?,
         braking_boundary_m: boundary_m,
