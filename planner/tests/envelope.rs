@@ -88,3 +88,51 @@ fn the_parallel_run_puts_every_cell_in_its_place() {
     assert_eq!(alone.feasible, cells[3].feasible);
     assert_eq!(alone.peak_slip_deg, cells[3].peak_slip_deg);
 }
+
+#[test]
+fn the_decision_at_the_seed_is_to_steer_and_far_away_to_brake() {
+    use cis_core::road::{generate, RoadSpec};
+    use cis_planner::decision::{decide, Candidate, Decision};
+    let setup = setup();
+    let mut planner = setup.planner(false).expect("planner");
+    let candidates_at = |planner: &mut cis_planner::Planner, distance_m: f64, speed_m_s: f64| {
+        [LaneChangeSide::Outside, LaneChangeSide::Inside].map(|side| {
+            let spec = RoadSpec {
+                side,
+                obstacle_m: distance_m,
+                ..RoadSpec::default()
+            }
+            .at_speed(speed_m_s, 3.0);
+            let scenario = generate(&spec, &planner.options().params).expect("scenario");
+            let result = planner.solve(&scenario.initial_state, &scenario.tube, None);
+            Candidate::from_result(side, &result)
+        })
+    };
+    let road = (Some(500.0), LaneChangeSide::Outside);
+    let seed = solve_cell(&mut planner, &setup, road, 55.0, 35.0).expect("cell");
+    let candidates = candidates_at(&mut planner, 55.0, 35.0);
+    assert!(candidates.iter().all(|c| c.verified), "{candidates:?}");
+    // Both lanes have verified plans; the outside one keeps more grip.
+    match decide(&seed.braking, &candidates, None) {
+        Decision::Steer {
+            side,
+            peak_slip_deg,
+        } => {
+            assert_eq!(side, LaneChangeSide::Outside);
+            assert!(peak_slip_deg < candidates[1].peak_slip_deg);
+        }
+        other => panic!("expected to steer, got {other:?}"),
+    }
+    let far = solve_cell(&mut planner, &setup, road, 100.0, 20.0).expect("cell");
+    let candidates = candidates_at(&mut planner, 100.0, 20.0);
+    assert_eq!(decide(&far.braking, &candidates, None), Decision::Brake);
+    // Too close for anything: full braking, flagged.
+    let near = solve_cell(&mut planner, &setup, road, 30.0, 35.0).expect("cell");
+    let candidates = candidates_at(&mut planner, 30.0, 35.0);
+    assert!(matches!(
+        decide(&near.braking, &candidates, None),
+        Decision::NoneFeasible {
+            least_violation: Some(_)
+        }
+    ));
+}
