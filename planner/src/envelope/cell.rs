@@ -61,6 +61,13 @@ fn front_m(params: &VehicleParams, body: &BodyGeometry) -> f64 {
     params.front_axle_m + body.front_overhang_m
 }
 
+impl CellSetup {
+    /// From the CG to the front bumper, m: braking must stop the bumper.
+    pub fn front_bumper_m(&self) -> f64 {
+        front_m(&self.options.params, &self.body)
+    }
+}
+
 /// The closest obstacle distance (from the CG, along the lane) at which
 /// braking alone still avoids a stationary obstacle at `speed_m_s`, m.
 pub fn braking_boundary_m(setup: &CellSetup, speed_m_s: f64) -> Result<f64, String> {
@@ -68,7 +75,7 @@ pub fn braking_boundary_m(setup: &CellSetup, speed_m_s: f64) -> Result<f64, Stri
         .braking
         .stopping_distance_m(speed_m_s)
         .map_err(|e| e.to_string())?;
-    Ok(front_m(&setup.options.params, &setup.body) + stopping_m)
+    Ok(setup.front_bumper_m() + stopping_m)
 }
 
 /// Solves one cell with `planner` (its steering is the map's). Infeasible
@@ -84,7 +91,7 @@ pub fn solve_cell(
     let braking = braking_avoids(
         &setup.braking,
         &Encounter {
-            gap_m: distance_m - front_m(&setup.options.params, &setup.body),
+            gap_m: distance_m - setup.front_bumper_m(),
             speed_m_s,
             obstacle_speed_m_s: 0.0,
         },

@@ -289,7 +289,7 @@ fn write_outputs(
         grid,
         solver: setup.options.solver,
         braking: &setup.braking,
-        front_bumper_m: braking_boundary_m(setup, 0.0)?,
+        front_bumper_m: setup.front_bumper_m(),
         braking_boundary_m: boundary_m,
         jobs,
         elapsed_s,
