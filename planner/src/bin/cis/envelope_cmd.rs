@@ -25,8 +25,11 @@ const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Sides {
+    /// Away from the curve's centre (left on the seed's right-hand curve).
     Outside,
+    /// Towards the curve's centre.
     Inside,
+    /// A map of each.
     Both,
 }
 
@@ -34,7 +37,9 @@ pub enum Sides {
 pub enum Steering {
     /// Front-only steering (the seed's).
     Front,
+    /// Front and rear axles steered.
     FourWheel,
+    /// A map of each.
     Both,
 }
 
