@@ -334,7 +334,10 @@ impl Planner {
             let step_s = self.options.horizon.step_s();
             for (p, offset) in data.edge_offset_m.iter_mut().enumerate() {
                 let left = (1.0 - p as f64 * step_s / RECOVERY_RETURN_S).max(0.0);
-                *offset = -(excess_m.max(0.0) + RECOVERY_ALLOWANCE_M) * left;
+                // The back-off stays: the least violation is then measured
+                // against the tube the plans keep, so a recovery aims inside
+                // the real tube rather than at its edge.
+                *offset -= (excess_m.max(0.0) + RECOVERY_ALLOWANCE_M) * left;
             }
         }
         self.workspace.invalidate();
