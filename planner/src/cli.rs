@@ -104,7 +104,7 @@ impl RobustArgs {
         options.actuator_lag_s = self.model_actuator_lag * 1e-3;
         if self.estimate == Toggle::Off {
             options.estimation = EstimatorOptions::OFF;
-        } else {
+        } else if self.robust == Toggle::On {
             options.estimation.friction_confidence_sigmas = self.grip_confidence;
             options.estimation.friction_lead = self.grip_lead;
         }
