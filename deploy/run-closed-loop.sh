@@ -41,7 +41,7 @@ pids+=($!)
 pids+=($!)
 
 set +e
-"$bin/vehicle-sim" "${mode[@]}" --wait-for-subscribers 2 --run 3 --out out/trajectory.json "$@" 2> out/vehicle-sim.log
+"$bin/vehicle-sim" "${mode[@]}" --wait-for planner,perception-stub --run 3 --out out/trajectory.json "$@" 2> out/vehicle-sim.log
 sim_status=$?
 set -e
 stop_all

@@ -16,8 +16,9 @@ use cis_core::wire::WIRE_VERSION;
 use zenoh::bytes::Encoding;
 use zenoh::Wait;
 
-/// The topic names (the last part of the iceoryx2 service names).
-pub const TOPICS: [&str; 5] = ["state", "tube", "command", "plan", "audit"];
+/// The keys' topic names: the last part of the iceoryx2 service names, and
+/// `remote_applied`, the remote commands the sim applied.
+pub const TOPICS: [&str; 6] = ["state", "tube", "command", "plan", "audit", "remote_applied"];
 
 /// `cis/<vehicle>/<topic>`.
 pub fn key(vehicle_id: &str, topic: &str) -> String {

@@ -214,6 +214,15 @@ fn run(args: &Args) -> Result<(), String> {
             services::AUDIT,
             reverse_publisher,
         )?,
+        // What a remote command did: the sim's echo of each one it applied.
+        lane::<CommandMsg>(
+            &node,
+            &session,
+            args,
+            "remote_applied",
+            services::REMOTE_APPLIED,
+            reverse_publisher,
+        )?,
     ];
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()

@@ -1,7 +1,10 @@
 //! Remote -> local, for the topics the configuration allows. Each runs on
 //! its own thread: it blocks on the Zenoh subscriber, validates the bytes
 //! with the wire decoder, and republishes them on the local iceoryx2
-//! service under the bridge's own publisher id.
+//! service under the bridge's own publisher id. Remote commands go to
+//! `cis/remote-command`, which the sim obeys only while no local planner is
+//! alive; remote state and tube take the topic's one publisher slot, so
+//! they work only where no local sim or perception-stub publishes.
 
 use std::thread::JoinHandle;
 
@@ -36,8 +39,9 @@ pub fn start(
                 let result = match topic.as_str() {
                     "state" => forward::<StateMsg>(&subscriber, services::STATE, publisher_id),
                     "tube" => forward::<TubeMsg>(&subscriber, services::TUBE, publisher_id),
+                    // Not on cis/command (the planner's): the sim arbitrates.
                     "command" => {
-                        forward::<CommandMsg>(&subscriber, services::COMMAND, publisher_id)
+                        forward::<CommandMsg>(&subscriber, services::REMOTE_COMMAND, publisher_id)
                     }
                     other => Err(format!("remote {other} is not supported")),
                 };

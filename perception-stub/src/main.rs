@@ -175,7 +175,7 @@ fn run(args: &Args) -> Result<(), String> {
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
     // The state subscriber comes last: once it is connected, this process is
-    // ready (vehicle-sim --wait-for-subscribers counts it).
+    // ready (vehicle-sim --wait-for names it).
     let states: Receiver<StateMsg> =
         Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
     let _guard = waitset

@@ -156,7 +156,7 @@ impl Processes {
     pub fn realtime_sim(&self, run_s: &str, out: &str) -> Command {
         let mut command = self.command("vehicle-sim");
         command
-            .args(["--run", run_s, "--out", out, "--wait-for-subscribers", "2"])
+            .args(["--run", run_s, "--out", out, "--wait-for", "planner,perception-stub"])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         command

@@ -54,8 +54,8 @@ fn both_cores_burning_counts_misses_and_never_blocks_the_sim() {
             "3",
             "--out",
             "trajectory.json",
-            "--wait-for-subscribers",
-            "2",
+            "--wait-for",
+            "planner,perception-stub",
         ])
         .output()
         .expect("run vehicle-sim");

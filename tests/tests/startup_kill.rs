@@ -69,7 +69,7 @@ fn lockstep_run(processes: &mut Processes, run: usize) -> (Option<i32>, String, 
     let output = processes
         .command("vehicle-sim")
         .args(["--lockstep", "--out", "trajectory.json"])
-        .args(["--wait-for-subscribers", "2"])
+        .args(["--wait-for", "planner,perception-stub"])
         .output()
         .expect("run vehicle-sim");
     processes.stop();

@@ -27,6 +27,10 @@ pub enum TransportError {
         service: String,
         reason: String,
     },
+    /// Every topic has one publisher (iceoryx2's limit on the service): a
+    /// second planner, sim or perception-stub in one namespace is refused.
+    #[error("{service} already has its one publisher, {holder}; stop it first or use another namespace (CIS_IPC_NAMESPACE)")]
+    TopicTaken { service: String, holder: String },
     #[error("message for {service} does not fit: {reason}")]
     Encode { service: String, reason: String },
 }
@@ -100,6 +104,56 @@ pub fn list_nodes(namespace: &str) -> Result<Vec<(String, bool)>, TransportError
     })
     .map_err(|e| TransportError::ipc("node listing", "*", e))?;
     Ok(nodes)
+}
+
+/// The process behind a port: its node's role (the name given to
+/// [`create_node`], without the namespace), process id and liveness.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PortOwner {
+    pub role: String,
+    pub node_name: String,
+    pub pid: Option<i32>,
+    pub alive: bool,
+}
+
+impl std::fmt::Display for PortOwner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.pid {
+            Some(pid) => write!(f, "{} (pid {pid})", self.node_name),
+            None => write!(f, "{}", self.node_name),
+        }
+    }
+}
+
+/// The owners of the nodes `ids` (ports list their node's id), found among
+/// this host's nodes; a node that is gone is left out.
+pub(crate) fn port_owners(ids: &[iceoryx2::identifiers::UniqueNodeId]) -> Vec<PortOwner> {
+    let mut owners = Vec::new();
+    if ids.is_empty() {
+        return owners;
+    }
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        let (id, details, alive) = match &state {
+            NodeState::Alive(view) => (*view.id(), view.details().clone(), true),
+            NodeState::Dead(view) => (*view.id(), view.details().clone(), false),
+            _ => return CallbackProgression::Continue,
+        };
+        if ids.contains(&id) {
+            let node_name = details.map_or_else(|| "a process".into(), |d| d.name().to_string());
+            let role = node_name
+                .split_once('@')
+                .map_or(node_name.as_str(), |(role, _)| role)
+                .to_owned();
+            owners.push(PortOwner {
+                role,
+                node_name,
+                pid: id.pid::<ipc::Service>().ok().map(|p| p.value()),
+                alive,
+            });
+        }
+        CallbackProgression::Continue
+    });
+    owners
 }
 
 /// Removes the stale resources of every dead node; returns how many.

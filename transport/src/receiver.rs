@@ -164,6 +164,7 @@ pub struct ReceiveCounters {
 /// Receives `M` from one topic.
 pub struct Receiver<M> {
     topic: &'static str,
+    service: TopicService,
     subscriber: Subscriber<ipc::Service, [u8], ()>,
     listener: Listener<ipc::Service>,
     // Interior mutability: a WaitSet guard borrows the listener while the
@@ -176,7 +177,8 @@ pub struct Receiver<M> {
 
 impl<M: WireMessage> Receiver<M> {
     pub fn new(node: &Node<ipc::Service>, topic: &'static str) -> Result<Self, TransportError> {
-        let subscriber = open_topic(node, topic)?
+        let service = open_topic(node, topic)?;
+        let subscriber = service
             .subscriber_builder()
             .create()
             .map_err(|e| TransportError::ipc("subscriber creation", topic, e))?;
@@ -186,6 +188,7 @@ impl<M: WireMessage> Receiver<M> {
             .map_err(|e| TransportError::ipc("listener creation", topic, e))?;
         Ok(Self {
             topic,
+            service,
             subscriber,
             listener,
             gate: RefCell::new(SequenceGate::default()),
@@ -193,6 +196,12 @@ impl<M: WireMessage> Receiver<M> {
             received: Cell::new(0),
             _message: PhantomData,
         })
+    }
+
+    /// Publishers connected to the topic now (a dead process's stays
+    /// until dead-node cleanup removes it).
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
     }
 
     /// The listener to attach to a WaitSet (`attach_notification`).

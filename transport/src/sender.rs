@@ -4,7 +4,7 @@ use std::marker::PhantomData;
 
 use cis_core::wire::{self, Header, WireMessage, WIRE_VERSION};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::prelude::*;
 
 use crate::services;
@@ -30,12 +30,28 @@ impl<M: WireMessage> Sender<M> {
         publisher_id: u32,
     ) -> Result<Self, TransportError> {
         let service = crate::receiver::open_topic(node, topic)?;
-        let publisher = service
-            .publisher_builder()
-            .initial_max_slice_len(services::initial_payload_bytes(topic))
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|e| TransportError::ipc("publisher creation", topic, e))?;
+        let create = || {
+            service
+                .publisher_builder()
+                .initial_max_slice_len(services::initial_payload_bytes(topic))
+                .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                .create()
+        };
+        let publisher = match create() {
+            Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                // The slot may still be held by a process that died since
+                // this node's creation cleaned up: clean up once more.
+                let holders = publisher_holders(&service);
+                if holders.iter().all(|h| !h.alive) {
+                    let _ = crate::cleanup_dead_nodes();
+                }
+                create().map_err(|_| TransportError::TopicTaken {
+                    service: topic.to_owned(),
+                    holder: describe(&publisher_holders(&service)),
+                })?
+            }
+            result => result.map_err(|e| TransportError::ipc("publisher creation", topic, e))?,
+        };
         let notifier = crate::receiver::open_event(node, topic)?
             .notifier_builder()
             .create()
@@ -55,6 +71,21 @@ impl<M: WireMessage> Sender<M> {
     /// Subscribers connected to the topic now (all processes).
     pub fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// The processes (by node name, without the namespace) with a
+    /// subscriber on the topic now, alive ones only.
+    pub fn subscriber_roles(&self) -> Vec<String> {
+        let mut ids = Vec::new();
+        self.service.dynamic_config().list_subscribers(|details| {
+            ids.push(details.node_id);
+            CallbackProgression::Continue
+        });
+        crate::port_owners(&ids)
+            .into_iter()
+            .filter(|owner| owner.alive)
+            .map(|owner| owner.role)
+            .collect()
     }
 
     /// The header the next message will carry (stamped now).
@@ -106,4 +137,31 @@ impl<M: WireMessage> Sender<M> {
             .map_err(|e| TransportError::ipc("notify", self.topic, e))?;
         Ok(())
     }
+}
+
+/// The processes whose nodes hold publishers of `service`.
+fn publisher_holders(service: &crate::receiver::TopicService) -> Vec<crate::PortOwner> {
+    let mut ids = Vec::new();
+    service.dynamic_config().list_publishers(|details| {
+        ids.push(details.node_id);
+        CallbackProgression::Continue
+    });
+    crate::port_owners(&ids)
+}
+
+fn describe(holders: &[crate::PortOwner]) -> String {
+    if holders.is_empty() {
+        return "another process".into();
+    }
+    holders
+        .iter()
+        .map(|h| {
+            if h.alive {
+                h.to_string()
+            } else {
+                format!("{h} (dead, not yet cleaned up)")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -12,8 +12,16 @@ pub const PLAN: &str = "cis/plan";
 /// Per-cycle audit record, 10 Hz, from `planner`.
 pub const AUDIT: &str = "cis/audit";
 
+/// Steering commands from remote peers, republished by the bridge (only
+/// with `--allow-remote command`). Not `cis/command`: that topic's one
+/// publisher is the planner, and the sim arbitrates between the two.
+pub const REMOTE_COMMAND: &str = "cis/remote-command";
+/// The remote commands the sim applied, as it applied them, from
+/// `vehicle-sim` (the bridge forwards them, so remote monitors see them).
+pub const REMOTE_APPLIED: &str = "cis/remote-command/applied";
+
 /// All topics.
-pub const ALL: [&str; 5] = [STATE, TUBE, COMMAND, PLAN, AUDIT];
+pub const ALL: [&str; 7] = [STATE, TUBE, COMMAND, PLAN, AUDIT, REMOTE_COMMAND, REMOTE_APPLIED];
 
 /// The event service that wakes the subscribers of `topic`.
 pub fn event_name(topic: &str) -> String {
@@ -51,8 +59,10 @@ pub fn service_name(topic: &str) -> String {
     }
 }
 
-/// Participants per service: processes restarted after a crash, a bridge,
-/// monitors and tests all need room.
-pub const MAX_PUBLISHERS: usize = 4;
+/// One publisher per topic, enforced by iceoryx2: two planners (or sims, or
+/// perception-stubs) in one namespace would otherwise both be obeyed. A
+/// restarted process gets the slot back: node creation cleans up dead nodes.
+pub const MAX_PUBLISHERS: usize = 1;
+/// Subscribers and nodes: a bridge, monitors and tests all need room.
 pub const MAX_SUBSCRIBERS: usize = 8;
 pub const MAX_NODES: usize = 16;

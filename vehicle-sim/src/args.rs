@@ -142,11 +142,16 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     pub retransmit: f64,
-    /// Before the first state, wait until this many subscribers (planner,
-    /// perception-stub, ...) are connected to cis/state, so that none misses
-    /// the start; 0 = start at once.
-    #[arg(long, value_name = "N", default_value_t = 0)]
-    pub wait_for_subscribers: usize,
+    /// Before the first state, wait until these processes are subscribed to
+    /// cis/state, so that none misses the start (whatever else subscribes,
+    /// such as a bridge); repeatable or comma-separated. None: start at once.
+    #[arg(
+        long,
+        value_name = "ROLE",
+        value_delimiter = ',',
+        value_parser = ["planner", "perception-stub", "bridge"]
+    )]
+    pub wait_for: Vec<String>,
     /// How long to wait for them before giving up, s, in [0.1, 600].
     #[arg(
         long,

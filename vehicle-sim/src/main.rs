@@ -3,6 +3,7 @@
 //! `cis/command`. Real-time pacing by default; `--lockstep` waits for each
 //! 100 ms cycle's command, so runs are deterministic whatever the load.
 
+mod remote;
 mod report;
 
 use std::process::ExitCode;
@@ -19,6 +20,8 @@ use iceoryx2::prelude::*;
 use vehicle_sim::args::{Args, CurveTurn};
 use vehicle_sim::config;
 use vehicle_sim::schedule::{Arrival, CommandSchedule};
+
+use remote::{RemoteLane, Source};
 
 /// One recorded sample: time and true state, every 10 ms.
 pub struct Sample {
@@ -73,6 +76,8 @@ struct Sim {
     /// 10 ms ticks spent holding the steering because commands went stale.
     stale_ticks: u64,
     was_stale: bool,
+    /// Remote commands, their arbitration, and the count per source.
+    remote: RemoteLane,
 }
 
 impl Sim {
@@ -106,7 +111,10 @@ impl Sim {
         Ok(())
     }
 
-    fn apply(&mut self, command: CommandMsg) {
+    fn apply(&mut self, command: CommandMsg, source: Source) -> Result<(), String> {
+        self.remote
+            .applied(&command, source)
+            .map_err(|e| e.to_string())?;
         self.command_latency_ns = Some(monotonic_ns().saturating_sub(command.header.stamp_ns));
         self.plant.command(command.steering_rates_rad_s);
         let kind = match command.kind {
@@ -125,6 +133,7 @@ impl Sim {
             );
         }
         self.last_command = Some(command);
+        Ok(())
     }
 
     /// Integrates 10 ms and publishes the new state; at a cycle's start,
@@ -134,7 +143,8 @@ impl Sim {
         self.step += 1;
         if self.step % STATES_PER_CYCLE == 0 {
             if let Some(command) = self.schedule.start_cycle(self.cycle()) {
-                self.apply(command);
+                // Only the planner's commands are scheduled ahead.
+                self.apply(command, Source::Local)?;
             }
         }
         let stale = self.plant.command_stale();
@@ -161,14 +171,19 @@ impl Sim {
     }
 }
 
-/// Waits (on a WaitSet interval: iceoryx2 has no connect event) until
-/// `wanted` subscribers are connected to the state topic.
-fn wait_for_subscribers(
-    sender: &Sender<StateMsg>,
-    wanted: usize,
-    timeout_s: f64,
-) -> Result<(), String> {
-    if sender.subscribers() >= wanted {
+/// Waits (on a WaitSet interval: iceoryx2 has no connect event) until a
+/// process of each of `roles` has a subscriber on the state topic, whatever
+/// else subscribes (a bridge, a monitor).
+fn wait_for_roles(sender: &Sender<StateMsg>, roles: &[String], timeout_s: f64) -> Result<(), String> {
+    let missing = |connected: &[String]| -> Vec<String> {
+        roles
+            .iter()
+            .filter(|r| !connected.contains(r))
+            .cloned()
+            .collect()
+    };
+    let mut connected = sender.subscriber_roles();
+    if roles.is_empty() || missing(&connected).is_empty() {
         return Ok(());
     }
     let started = std::time::Instant::now();
@@ -179,28 +194,129 @@ fn wait_for_subscribers(
     let _tick = waitset
         .attach_interval(Duration::from_millis(5))
         .map_err(|e| format!("{e:?}"))?;
+    let mut subscribers = sender.subscribers();
     waitset
         .wait_and_process(|_| {
-            if sender.subscribers() >= wanted || started.elapsed() >= timeout {
+            // Listing the nodes reads files: only when the count changed.
+            if sender.subscribers() != subscribers {
+                subscribers = sender.subscribers();
+                connected = sender.subscriber_roles();
+            }
+            if missing(&connected).is_empty() || started.elapsed() >= timeout {
                 CallbackProgression::Stop
             } else {
                 CallbackProgression::Continue
             }
         })
         .map_err(|e| format!("waiting for subscribers: {e:?}"))?;
-    let connected = sender.subscribers();
-    if connected < wanted {
+    let connected = sender.subscriber_roles();
+    let absent = missing(&connected);
+    if !absent.is_empty() {
         return Err(format!(
-            "only {connected} of {wanted} subscribers connected to {} after {timeout_s} s (are the planner and perception-stub running?)",
-            services::STATE
+            "--wait-for: no {} subscribed to {} after {timeout_s} s (subscribed: {}); is it running in namespace {:?}?",
+            absent.join(" or "),
+            services::STATE,
+            if connected.is_empty() { "none".to_owned() } else { connected.join(", ") },
+            std::env::var(services::NAMESPACE_ENV).unwrap_or_default(),
         ));
     }
     tracing::info!(
-        subscribers = connected,
+        roles = ?roles,
+        subscribed = ?connected,
         waited_ms = started.elapsed().as_millis() as u64,
-        "subscribers connected"
+        "the awaited processes are subscribed"
     );
     Ok(())
+}
+
+/// The lockstep and real-time bookkeeping of the main loop.
+struct Pace {
+    lockstep: bool,
+    paced: bool,
+    run_steps: u64,
+    retransmit_ticks: u64,
+    /// Lockstep: waiting for this cycle's command since this step.
+    waiting_since_step: Option<u64>,
+    /// Paced lockstep: steps of this cycle still to run.
+    paced_steps_left: u64,
+    ticks_waiting: u64,
+}
+
+impl Sim {
+    /// Handles one command; `Ok(true)` when the run is over.
+    fn on_command(&mut self, command: CommandMsg, source: Source, pace: &mut Pace) -> Result<bool, String> {
+        if pace.lockstep {
+            if pace.waiting_since_step.is_some() && command.cycle == self.cycle() {
+                self.apply(command, source)?;
+                pace.waiting_since_step = None;
+                if pace.paced {
+                    pace.paced_steps_left = STATES_PER_CYCLE;
+                    return Ok(false);
+                }
+                for _ in 0..STATES_PER_CYCLE {
+                    self.advance()?;
+                    if self.step >= pace.run_steps {
+                        return Ok(true);
+                    }
+                }
+                pace.waiting_since_step = Some(self.step);
+            }
+            return Ok(false);
+        }
+        let running = self.cycle();
+        match self.schedule.arrive(command, running) {
+            Arrival::ApplyNow => self.apply(command, source)?,
+            Arrival::Pending => {}
+            dropped @ (Arrival::Late | Arrival::TooFarAhead) => {
+                // A late one would steer the wrong interval (keep the
+                // hold); a far one is no plan.
+                let (counter, what) = if dropped == Arrival::Late {
+                    (&mut self.late_commands, "a late command")
+                } else {
+                    (
+                        &mut self.far_ahead_commands,
+                        "a command for a cycle too far ahead",
+                    )
+                };
+                *counter += 1;
+                tracing::warn!(
+                    command_cycle = command.cycle,
+                    sim_cycle = running,
+                    "dropped {what}"
+                );
+            }
+        }
+        Ok(false)
+    }
+
+    /// Handles the tick; `Ok(true)` when the run is over.
+    fn on_tick(&mut self, pace: &mut Pace) -> Result<bool, String> {
+        if pace.lockstep && pace.paced_steps_left > 0 {
+            self.advance()?;
+            pace.paced_steps_left -= 1;
+            if self.step >= pace.run_steps {
+                return Ok(true);
+            }
+            if pace.paced_steps_left == 0 {
+                pace.waiting_since_step = Some(self.step);
+                pace.ticks_waiting = 0;
+            }
+        } else if pace.lockstep {
+            pace.ticks_waiting += 1;
+            let due = !pace.paced || pace.ticks_waiting >= pace.retransmit_ticks;
+            if pace.waiting_since_step.is_some() && due {
+                // No command yet (a planner still starting, or busy): say it again.
+                self.publish(false)?;
+                pace.ticks_waiting = 0;
+            }
+        } else {
+            self.advance()?;
+            if self.step >= pace.run_steps {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
 }
 
 fn run(args: &Args) -> Result<ExitCode, String> {
@@ -224,19 +340,19 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let initial = steady_cornering(&model, args.speed, curvature)
         .map_err(|e| e.to_string())?
         .state_at_origin(args.speed);
-    let run_steps = (args.run / STATE_PERIOD_S).round() as u64;
 
     let node = cis_transport::create_node("vehicle-sim").map_err(|e| e.to_string())?;
+    let publisher_id = args.publisher_id.unwrap_or_else(std::process::id);
+    // The publisher first: a second sim in this namespace stops here.
+    let sender: Sender<StateMsg> =
+        Sender::new(&node, services::STATE, publisher_id).map_err(|e| e.to_string())?;
     let commands: Receiver<CommandMsg> =
         Receiver::new(&node, services::COMMAND).map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
-    let sender: Sender<StateMsg> = Sender::new(
-        &node,
-        services::STATE,
-        args.publisher_id.unwrap_or_else(std::process::id),
-    )
-    .map_err(|e| e.to_string())?;
+    let remote_commands: Receiver<CommandMsg> =
+        Receiver::new(&node, services::REMOTE_COMMAND).map_err(|e| e.to_string())?;
+    let remote = RemoteLane::new(&node, publisher_id).map_err(|e| e.to_string())?;
     let mut sim = Sim {
         plant: Plant::new(settings.clone(), initial),
         sensor,
@@ -252,6 +368,16 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         far_ahead_commands: 0,
         stale_ticks: 0,
         was_stale: false,
+        remote,
+    };
+    let mut pace = Pace {
+        lockstep: args.lockstep,
+        paced: args.paced,
+        run_steps: (args.run / STATE_PERIOD_S).round() as u64,
+        retransmit_ticks: ((args.retransmit / 10.0).round() as u64).max(1),
+        waiting_since_step: Some(0),
+        paced_steps_left: 0,
+        ticks_waiting: 0,
     };
     let mut judged_tube: Option<DrivableTube> = None;
 
@@ -261,6 +387,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let command_guard = waitset
         .attach_notification(commands.listener())
         .map_err(|e| format!("{e:?}"))?;
+    let remote_guard = waitset
+        .attach_notification(remote_commands.listener())
+        .map_err(|e| format!("{e:?}"))?;
     let tube_guard = waitset
         .attach_notification(tubes.listener())
         .map_err(|e| format!("{e:?}"))?;
@@ -269,15 +398,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     } else {
         Duration::from_millis(10)
     };
-    let retransmit_ticks = ((args.retransmit / 10.0).round() as u64).max(1);
     let tick_guard = waitset
         .attach_interval(tick)
         .map_err(|e| format!("{e:?}"))?;
-    wait_for_subscribers(
-        &sim.sender,
-        args.wait_for_subscribers,
-        args.subscriber_timeout,
-    )?;
+    wait_for_roles(&sim.sender, &args.wait_for, args.subscriber_timeout)?;
     tracing::info!(
         lockstep = args.lockstep,
         run_s = args.run,
@@ -291,9 +415,6 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     sim.publish(true)?;
 
     let mut failure: Option<String> = None;
-    let mut waiting_since_step = Some(0u64); // lockstep: waiting for this cycle's command
-    let mut paced_steps_left = 0u64; // paced lockstep: steps of this cycle still to run
-    let mut ticks_waiting = 0u64;
     let result = waitset.wait_and_process(|id| {
         let mut step_result = || -> Result<bool, String> {
             if id.has_event_from(&tube_guard) {
@@ -305,80 +426,36 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                     })
                     .map_err(|e| e.to_string())?;
             }
+            let mut received = Vec::new();
             if id.has_event_from(&command_guard) {
-                let mut received = Vec::new();
                 commands
-                    .drain(|c| received.push(c))
+                    .drain(|c| received.push((c, Source::Local)))
                     .map_err(|e| e.to_string())?;
-                for command in received {
-                    if args.lockstep {
-                        if waiting_since_step.is_some() && command.cycle == sim.cycle() {
-                            sim.apply(command);
-                            waiting_since_step = None;
-                            if args.paced {
-                                paced_steps_left = STATES_PER_CYCLE;
-                                continue;
-                            }
-                            for _ in 0..STATES_PER_CYCLE {
-                                sim.advance()?;
-                                if sim.step >= run_steps {
-                                    return Ok(true);
-                                }
-                            }
-                            waiting_since_step = Some(sim.step);
-                        }
-                    } else {
-                        let running = sim.cycle();
-                        match sim.schedule.arrive(command, running) {
-                            Arrival::ApplyNow => sim.apply(command),
-                            Arrival::Pending => {}
-                            dropped @ (Arrival::Late | Arrival::TooFarAhead) => {
-                                // A late one would steer the wrong interval
-                                // (keep the hold); a far one is no plan.
-                                let (counter, what) = if dropped == Arrival::Late {
-                                    (&mut sim.late_commands, "a late command")
-                                } else {
-                                    (
-                                        &mut sim.far_ahead_commands,
-                                        "a command for a cycle too far ahead",
-                                    )
-                                };
-                                *counter += 1;
-                                tracing::warn!(
-                                    command_cycle = command.cycle,
-                                    sim_cycle = running,
-                                    "dropped {what}"
-                                );
-                            }
-                        }
+                if !received.is_empty() {
+                    sim.remote.local_seen();
+                }
+            }
+            if id.has_event_from(&remote_guard) {
+                let mut remote = Vec::new();
+                remote_commands
+                    .drain(|c| remote.push(c))
+                    .map_err(|e| e.to_string())?;
+                for mut command in remote {
+                    if sim.remote.admit(&command, &commands) {
+                        // A remote peer does not know the sim's cycles:
+                        // its command is for the running one.
+                        command.cycle = sim.cycle();
+                        received.push((command, Source::Remote));
                     }
                 }
             }
-            if id.has_event_from(&tick_guard) {
-                if args.lockstep && paced_steps_left > 0 {
-                    sim.advance()?;
-                    paced_steps_left -= 1;
-                    if sim.step >= run_steps {
-                        return Ok(true);
-                    }
-                    if paced_steps_left == 0 {
-                        waiting_since_step = Some(sim.step);
-                        ticks_waiting = 0;
-                    }
-                } else if args.lockstep {
-                    ticks_waiting += 1;
-                    let due = !args.paced || ticks_waiting >= retransmit_ticks;
-                    if waiting_since_step.is_some() && due {
-                        // No command yet (a planner still starting, or busy): say it again.
-                        sim.publish(false)?;
-                        ticks_waiting = 0;
-                    }
-                } else {
-                    sim.advance()?;
-                    if sim.step >= run_steps {
-                        return Ok(true);
-                    }
+            for (command, source) in received {
+                if sim.on_command(command, source, &mut pace)? {
+                    return Ok(true);
                 }
+            }
+            if id.has_event_from(&tick_guard) && sim.on_tick(&mut pace)? {
+                return Ok(true);
             }
             Ok(false)
         };
@@ -395,7 +472,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         return Err(message);
     }
     let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
-    if sim.step < run_steps {
+    if sim.step < pace.run_steps {
         tracing::warn!(?outcome, "stopped before the end of the run");
     }
     if sim.late_commands > 0 {
@@ -416,11 +493,15 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         },
         &report::RunCounts {
             kinds: sim.kinds,
+            sources: sim.remote.counts,
             brake_requests: sim.brake_requests,
             plant: sim.plant.counters,
             stale_command_s: sim.stale_ticks as f64 * STATE_PERIOD_S,
-            rejected_messages: commands.counters().rejected + tubes.counters().rejected,
+            rejected_messages: commands.counters().rejected
+                + tubes.counters().rejected
+                + remote_commands.counters().rejected,
             dropped_sequences: commands.counters().out_of_order + tubes.counters().out_of_order,
+            tubes: tubes.counters(),
         },
     )?;
     Ok(if verdict {

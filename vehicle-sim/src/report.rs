@@ -11,12 +11,17 @@ use cis_core::verify::{check_trajectory, VerifierSetup};
 use cis_core::{DrivableTube, Horizon, VerifierTolerances};
 use serde_json::json;
 
+use cis_transport::receiver::ReceiveCounters;
+
+use crate::remote::SourceCounts;
 use crate::Sample;
 
 /// What the run counted: commands by kind, fallback brake requests, the
 /// plant's corrections, and the time the steering was held on stale commands.
 pub struct RunCounts {
     pub kinds: BTreeMap<&'static str, u64>,
+    /// Commands by source: the local planner, remote peers (applied, refused).
+    pub sources: SourceCounts,
     pub brake_requests: u64,
     pub plant: PlantCounters,
     pub stale_command_s: f64,
@@ -24,6 +29,8 @@ pub struct RunCounts {
     pub rejected_messages: u64,
     /// Repeated or backwards sequence numbers, dropped.
     pub dropped_sequences: u64,
+    /// What the tube topic delivered (valid, rejected).
+    pub tubes: ReceiveCounters,
 }
 
 /// What the run simulated, echoed in the report.
@@ -112,11 +119,13 @@ pub fn finish(
     let settings = setup.plant;
     let RunCounts {
         kinds,
+        sources,
         brake_requests,
         plant: counters,
         stale_command_s,
         rejected_messages,
         dropped_sequences,
+        tubes,
     } = counts;
     // The true slips: the true state (wheel angles) on the true car's
     // geometry (a CG shift moves the axles).
@@ -160,7 +169,7 @@ pub fn finish(
                 .iter()
                 .flat_map(|r| [r[9].abs(), r[10].abs()])
                 .fold(0.0, f64::max);
-            (None, peak, Some("no valid tube was received".to_owned()))
+            (None, peak, Some(no_tube_reason(tube.is_some(), tubes)))
         }
     };
     let report = json!({
@@ -171,6 +180,9 @@ pub fn finish(
         "peak_slip_deg": peak,
         "largest_violation": worst,
         "commands": kinds,
+        "command_sources": sources,
+        "tubes_received": tubes.received,
+        "tubes_rejected": tubes.rejected,
         "brake_requests": brake_requests,
         "clamped_rate_commands": counters.clamped_rates,
         "angle_limited_steps": counters.angle_limited_steps,
@@ -203,14 +215,25 @@ pub fn finish(
             "LEFT the tube or broke a limit: {}",
             worst.clone().unwrap_or_default()
         ),
-        None => "not judged: no tube was received".to_owned(),
+        None => format!("not judged: {}", worst.clone().unwrap_or_default()),
     };
     println!("vehicle-sim: {} samples, {verdict_text}", samples.len());
-    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; fallback brake requests {brake_requests}; clamped {}; steering held on stale commands {stale_command_s:.2} s", counters.clamped_rates);
+    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; sources: local {} applied, remote {} applied, {} refused; fallback brake requests {brake_requests}; clamped {}; steering held on stale commands {stale_command_s:.2} s", sources.local_applied, sources.remote_applied, sources.remote_refused, counters.clamped_rates);
     println!(
         "vehicle-sim: wrote {} and {}",
         out.display(),
         csv_path.display()
     );
     Ok(inside == Some(true))
+}
+
+/// Why the run could not be judged, from what the tube topic delivered.
+fn no_tube_reason(received_invalid: bool, tubes: &ReceiveCounters) -> String {
+    match (received_invalid, tubes.rejected) {
+        (true, _) => "the tubes received were invalid (see the log)".to_owned(),
+        (false, 0) => "no tube was received".to_owned(),
+        (false, rejected) => format!(
+            "no valid tube: all {rejected} tube messages received were rejected (see the log)"
+        ),
+    }
 }

@@ -47,7 +47,21 @@ fn main() -> ExitCode {
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(200));
-    let mut refused = 0;
+    let publisher = match session
+        .declare_publisher(key(&args.vehicle_id, "command"))
+        .encoding(postcard_encoding("command"))
+        .wait()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("cis-inject: zenoh publisher: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    // A put nobody at the vehicle subscribes to (the ACL hides the bridge's
+    // subscriber, or the bridge has no --allow-remote command) goes nowhere:
+    // say so and count it, rather than report it as put.
+    let (mut put, mut unmatched, mut failed) = (0u64, 0u64, 0u64);
     for sequence in 0..args.count {
         let header = Header {
             version: WIRE_VERSION,
@@ -64,20 +78,32 @@ fn main() -> ExitCode {
             steering_rates_rad_s: [0.5, 0.0],
             brake_request: false,
         };
-        let result = session
-            .put(key(&args.vehicle_id, "command"), wire::encode(&command))
-            .encoding(postcard_encoding("command"))
+        let matching = publisher
+            .matching_status()
+            .wait()
+            .is_ok_and(|s| s.matching());
+        if !matching {
+            unmatched += 1;
+            eprintln!(
+                "cis-inject: command {sequence} refused: no subscriber at the vehicle matches {} (access control, or no --allow-remote command)",
+                key(&args.vehicle_id, "command")
+            );
+        } else if let Err(e) = publisher
+            .put(wire::encode(&command))
             .attachment(attachment::encode(&header))
-            .wait();
-        if result.is_err() {
-            refused += 1;
+            .wait()
+        {
+            failed += 1;
+            eprintln!("cis-inject: command {sequence} failed: {e}");
+        } else {
+            put += 1;
         }
         std::thread::sleep(Duration::from_millis(100));
     }
     println!(
-        "cis-inject: {} commands put, {refused} refused locally",
-        args.count
+        "cis-inject: {put} commands put, {unmatched} refused (no matching subscriber), {failed} failed"
     );
+    drop(publisher);
     let _ = session.close().wait();
     ExitCode::SUCCESS
 }

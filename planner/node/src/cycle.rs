@@ -120,6 +120,18 @@ impl Loop {
         Ok(())
     }
 
+    /// How much longer a real-time cycle waits for its tube, if one waits.
+    pub fn tube_wait_left(&self) -> Option<Duration> {
+        let state = self.pending.as_ref().filter(|_| !self.lockstep)?;
+        if self.tube.as_ref().is_some_and(|t| t.cycle >= state.cycle) {
+            return None;
+        }
+        let waited_ns = monotonic_ns().saturating_sub(state.header.stamp_ns);
+        Some(Duration::from_nanos(
+            REAL_TIME_TUBE_WAIT_NS.saturating_sub(waited_ns),
+        ))
+    }
+
     /// Plans the pending cycle if its inputs are there.
     pub fn try_plan(&mut self) -> Result<(), String> {
         let Some(state) = self.pending else {
@@ -153,8 +165,8 @@ impl Loop {
         let tube_behind = self.tube.as_ref().is_none_or(|t| t.cycle < state.cycle);
         if tube_behind {
             // perception-stub answers each cycle-start state with its tube:
-            // wait for it (lockstep always; real time briefly, re-checked as
-            // the 100 Hz states wake the loop), then plan with what there is.
+            // wait for it (lockstep always; real time until the deadline of
+            // `tube_wait_left`), then plan with what there is.
             let waited_ns = monotonic_ns().saturating_sub(state.header.stamp_ns);
             if self.lockstep || waited_ns < REAL_TIME_TUBE_WAIT_NS {
                 return Ok(());

@@ -18,6 +18,7 @@ use cis_planner::SolverKind;
 use cis_transport::{services, Receiver};
 use clap::Parser;
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::Layer;
@@ -141,7 +142,7 @@ fn run(args: &Args) -> Result<(), String> {
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
     // The state subscriber comes last: once it is connected, this process is
-    // ready (vehicle-sim --wait-for-subscribers counts it).
+    // ready (vehicle-sim --wait-for names it).
     let states: Receiver<StateMsg> =
         Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
     let _state_guard = waitset
@@ -158,26 +159,27 @@ fn run(args: &Args) -> Result<(), String> {
         deadline_ms = deadline.map(|d| d.as_secs_f64() * 1e3),
         "planner waits for states"
     );
-    let mut failure = None;
-    let result = waitset.wait_and_process(|_| {
-        let outcome = states
+    let outcome = loop {
+        // Waiting for a cycle's tube has its own deadline: the WaitSet's
+        // timeout, not the next state's wake-up.
+        let woke = match looper.tube_wait_left() {
+            Some(left) => waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, left),
+            None => waitset.wait_and_process_once(|_| CallbackProgression::Continue),
+        }
+        .map_err(|e| format!("waitset: {e:?}"))?;
+        if matches!(
+            woke,
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+        ) {
+            break woke;
+        }
+        states
             .drain(|s| looper.on_state(s))
             .and_then(|_| tubes.drain(|t| looper.on_tube(t)))
-            .map_err(|e| e.to_string())
-            .and_then(|_| looper.counters(states.counters(), tubes.counters()))
-            .and_then(|_| looper.try_plan());
-        match outcome {
-            Ok(()) => CallbackProgression::Continue,
-            Err(message) => {
-                failure = Some(message);
-                CallbackProgression::Stop
-            }
-        }
-    });
-    if let Some(message) = failure {
-        return Err(message);
-    }
-    let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
+            .map_err(|e| e.to_string())?;
+        looper.counters(states.counters(), tubes.counters())?;
+        looper.try_plan()?;
+    };
     tracing::info!(?outcome, cycles = looper.cycles(), "planner stops");
     Ok(())
 }
