@@ -18,7 +18,14 @@ use zenoh::Wait;
 
 /// The keys' topic names: the last part of the iceoryx2 service names, and
 /// `remote_applied`, the remote commands the sim applied.
-pub const TOPICS: [&str; 6] = ["state", "tube", "command", "plan", "audit", "remote_applied"];
+pub const TOPICS: [&str; 6] = [
+    "state",
+    "tube",
+    "command",
+    "plan",
+    "audit",
+    "remote_applied",
+];
 
 /// `cis/<vehicle>/<topic>`.
 pub fn key(vehicle_id: &str, topic: &str) -> String {

@@ -99,6 +99,14 @@ impl Processes {
             .any(|(n, child)| n == name && matches!(child.try_wait(), Ok(None)))
     }
 
+    /// The process id of the named background process.
+    pub fn pid(&self, name: &str) -> Option<u32> {
+        self.children
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, child)| child.id())
+    }
+
     /// kill -9 of the named background process.
     pub fn kill(&mut self, name: &str) {
         if let Some(index) = self.children.iter().position(|(n, _)| n == name) {
@@ -156,7 +164,14 @@ impl Processes {
     pub fn realtime_sim(&self, run_s: &str, out: &str) -> Command {
         let mut command = self.command("vehicle-sim");
         command
-            .args(["--run", run_s, "--out", out, "--wait-for", "planner,perception-stub"])
+            .args([
+                "--run",
+                run_s,
+                "--out",
+                out,
+                "--wait-for",
+                "planner,perception-stub",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         command

@@ -21,7 +21,15 @@ pub const REMOTE_COMMAND: &str = "cis/remote-command";
 pub const REMOTE_APPLIED: &str = "cis/remote-command/applied";
 
 /// All topics.
-pub const ALL: [&str; 7] = [STATE, TUBE, COMMAND, PLAN, AUDIT, REMOTE_COMMAND, REMOTE_APPLIED];
+pub const ALL: [&str; 7] = [
+    STATE,
+    TUBE,
+    COMMAND,
+    PLAN,
+    AUDIT,
+    REMOTE_COMMAND,
+    REMOTE_APPLIED,
+];
 
 /// The event service that wakes the subscribers of `topic`.
 pub fn event_name(topic: &str) -> String {

@@ -174,7 +174,11 @@ impl Sim {
 /// Waits (on a WaitSet interval: iceoryx2 has no connect event) until a
 /// process of each of `roles` has a subscriber on the state topic, whatever
 /// else subscribes (a bridge, a monitor).
-fn wait_for_roles(sender: &Sender<StateMsg>, roles: &[String], timeout_s: f64) -> Result<(), String> {
+fn wait_for_roles(
+    sender: &Sender<StateMsg>,
+    roles: &[String],
+    timeout_s: f64,
+) -> Result<(), String> {
     let missing = |connected: &[String]| -> Vec<String> {
         roles
             .iter()
@@ -244,7 +248,12 @@ struct Pace {
 
 impl Sim {
     /// Handles one command; `Ok(true)` when the run is over.
-    fn on_command(&mut self, command: CommandMsg, source: Source, pace: &mut Pace) -> Result<bool, String> {
+    fn on_command(
+        &mut self,
+        command: CommandMsg,
+        source: Source,
+        pace: &mut Pace,
+    ) -> Result<bool, String> {
         if pace.lockstep {
             if pace.waiting_since_step.is_some() && command.cycle == self.cycle() {
                 self.apply(command, source)?;

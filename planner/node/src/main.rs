@@ -163,7 +163,9 @@ fn run(args: &Args) -> Result<(), String> {
         // Waiting for a cycle's tube has its own deadline: the WaitSet's
         // timeout, not the next state's wake-up.
         let woke = match looper.tube_wait_left() {
-            Some(left) => waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, left),
+            Some(left) => {
+                waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, left)
+            }
             None => waitset.wait_and_process_once(|_| CallbackProgression::Continue),
         }
         .map_err(|e| format!("waitset: {e:?}"))?;
