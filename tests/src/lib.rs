@@ -30,6 +30,9 @@ pub fn bin_dir() -> PathBuf {
                 // The whole workspace, as `cargo test --workspace` resolves its
                 // features, so the binaries reuse that build's artifacts.
                 .args(["build", "--release", "--quiet", "--workspace", "--bins"])
+                // Cargo sets it for this test; ring's build script tracks it,
+                // so passing it on rebuilt ring and zenoh on every run.
+                .env_remove("CARGO_MANIFEST_DIR")
                 .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
                 .status()
                 .expect("run cargo build");
