@@ -7,6 +7,8 @@ use std::path::Path;
 
 use cis_core::jitter::{jittered_tube, JitterError, JitterSettings};
 use cis_core::road::{generate, plain_road, RoadError, RoadSpec};
+use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
+use cis_core::wire::{self, Header, TubeMsg, MAX_MESSAGE_BYTES, WIRE_VERSION};
 use cis_core::{DrivableTube, VehicleParams};
 use serde::Deserialize;
 
@@ -93,8 +95,21 @@ pub enum ScenarioError {
     Parse { path: String, message: String },
     #[error("scenario: {0}")]
     Road(#[from] RoadError),
-    #[error("scenario: obstacle_appears_s must be finite and >= 0, got {0}")]
+    #[error("scenario: obstacle_appears_s must be finite and >= 0, got {}", compact(*.0))]
     AppearTime(f64),
+    /// An input outside its documented range, named as the user gave it
+    /// (the flag, or the scenario file's key).
+    #[error("{name}: must be in [{min}, {max}] {unit}, got {}", compact(*.value))]
+    OutOfRange {
+        name: String,
+        value: f64,
+        min: f64,
+        max: f64,
+        unit: &'static str,
+    },
+    /// The generated tube is unusable: the planner would reject every one.
+    #[error("the tube for {inputs} is invalid: {reason}")]
+    InvalidTube { inputs: String, reason: String },
     #[error("scenario: {0}")]
     Jitter(#[from] JitterError),
 }
@@ -121,6 +136,78 @@ pub fn read_scenario(path: &Path) -> Result<ScenarioFile, ScenarioError> {
             ),
         }
     })
+}
+
+/// A number as a user reads it: 1e300, not three hundred digits.
+pub fn compact(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-3..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// How the user named each road input: a flag, or a scenario file's key.
+#[derive(Debug, Clone)]
+pub struct InputNames {
+    pub radius: String,
+    pub lane_width: String,
+    pub obstacle: String,
+    pub appears: String,
+}
+
+impl Default for InputNames {
+    /// The flags.
+    fn default() -> Self {
+        Self {
+            radius: "--radius".into(),
+            lane_width: "--lane-width".into(),
+            obstacle: "--obstacle".into(),
+            appears: "--obstacle-appears".into(),
+        }
+    }
+}
+
+/// Radius of the host lane's centre, m (as `vehicle-sim --radius`).
+pub const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
+/// Lane width, m.
+pub const LANE_WIDTH_RANGE_M: (f64, f64) = (2.5, 10.0);
+/// Distance to the obstacle when it appears, m: within sensing range. The
+/// tube then reaches [`TUBE_LENGTH_PAST_OBSTACLE_M`] beyond it, which with
+/// the largest appearance time stays far below the wire's size limit.
+pub const OBSTACLE_RANGE_M: (f64, f64) = (2.0, 1000.0);
+/// When the obstacle appears, s (the sim runs at most 600 s; a later
+/// obstacle would need a tube tens of km long).
+pub const APPEARS_RANGE_S: (f64, f64) = (0.0, 120.0);
+
+/// Checks the road inputs against their documented ranges before anything
+/// is allocated, naming each as the user gave it.
+pub fn check_ranges(
+    spec: &RoadSpec,
+    appears_s: f64,
+    names: &InputNames,
+) -> Result<(), ScenarioError> {
+    let mut checks = vec![
+        (&names.lane_width, spec.lane_width_m, LANE_WIDTH_RANGE_M, "m"),
+        (&names.obstacle, spec.obstacle_m, OBSTACLE_RANGE_M, "m"),
+        (&names.appears, appears_s, APPEARS_RANGE_S, "s"),
+    ];
+    if let Some(radius) = spec.radius_m {
+        checks.insert(0, (&names.radius, radius, RADIUS_RANGE_M, "m"));
+    }
+    for (name, value, (min, max), unit) in checks {
+        // Written so that NaN fails too.
+        if !(value >= min && value <= max) {
+            return Err(ScenarioError::OutOfRange {
+                name: name.clone(),
+                value,
+                min,
+                max,
+                unit,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// How far the published tube reaches past the obstacle, m: the car re-plans
@@ -167,6 +254,9 @@ impl TubeSchedule {
         };
         let plain = plain_road(&shifted)?;
         let with_obstacle = generate(&shifted, &VehicleParams::default())?.tube;
+        for tube in [&plain, &with_obstacle] {
+            check_publishable(tube, spec, appears_s)?;
+        }
         Ok(Self {
             appears_s,
             road: shifted,
@@ -308,4 +398,42 @@ mod tests {
         );
         std::fs::remove_dir_all(dir).ok();
     }
+}
+
+/// Checks that `tube` is valid and fits one wire message, as the planner
+/// and the transport will judge it: better at start-up than at the first state.
+fn check_publishable(
+    tube: &DrivableTube,
+    spec: &RoadSpec,
+    appears_s: f64,
+) -> Result<(), ScenarioError> {
+    let inputs = || {
+        format!(
+            "an obstacle at {} m appearing at {} s",
+            compact(spec.obstacle_m),
+            compact(appears_s)
+        )
+    };
+    tube.validate(DEFAULT_MAX_QUADRANGLES)
+        .map_err(|e| ScenarioError::InvalidTube {
+            inputs: inputs(),
+            reason: e.to_string(),
+        })?;
+    let message = TubeMsg {
+        header: Header {
+            version: WIRE_VERSION,
+            sequence: u64::MAX,
+            publisher_id: u32::MAX,
+            stamp_ns: u64::MAX,
+        },
+        tube: tube.clone(),
+        obstacle_present: true,
+        cycle: u64::MAX,
+    };
+    let mut buffer = vec![0; MAX_MESSAGE_BYTES];
+    wire::encode_into(&message, &mut buffer).map_err(|e| ScenarioError::InvalidTube {
+        inputs: inputs(),
+        reason: format!("it does not fit a message: {e}"),
+    })?;
+    Ok(())
 }

@@ -12,7 +12,7 @@ use cis_core::wire::{StateMsg, TubeMsg};
 use cis_transport::{services, Receiver, Sender};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
-use perception_stub::{read_scenario, TubeSchedule};
+use perception_stub::{check_ranges, read_scenario, InputNames, TubeSchedule};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Side {
@@ -30,7 +30,7 @@ enum CurveTurn {
 #[derive(Parser)]
 #[command(name = "perception-stub", version, allow_negative_numbers = true)]
 struct Args {
-    /// Radius of the host lane's centre, m.
+    /// Radius of the host lane's centre, m, in [20, 100000].
     #[arg(
         long,
         value_name = "M",
@@ -47,13 +47,15 @@ struct Args {
     /// Which neighbouring lane the tube leads into.
     #[arg(long, value_enum, default_value = "outside")]
     side: Side,
-    /// Lane width, m.
+    /// Lane width, m, in [2.5, 10].
     #[arg(long, value_name = "M", default_value_t = 3.7)]
     lane_width: f64,
-    /// Distance to the obstacle, along the host lane, when it appears, m.
+    /// Distance to the obstacle, along the host lane, when it appears, m,
+    /// in [2, 1000].
     #[arg(long, value_name = "M", default_value_t = 55.0)]
     obstacle: f64,
-    /// Simulated time at which the obstacle appears, s (before: the plain road).
+    /// Simulated time at which the obstacle appears, s, in [0, 120]
+    /// (before: the plain road).
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     obstacle_appears: f64,
     /// Perception jitter: sigma of each tube boundary's lateral offset, drawn
@@ -146,15 +148,31 @@ fn run(args: &Args) -> Result<(), String> {
             .replace("edge_sigma_m", "--edge-jitter")
             .replace("obstacle_sigma_m", "--obstacle-jitter"));
     }
+    let mut names = InputNames::default();
     if let Some(path) = &args.scenario_file {
         let scenario = read_scenario(path).map_err(|e| e.to_string())?;
         scenario.road.apply(&mut spec);
         appears_s = scenario.obstacle_appears_s;
+        let key = |key: &str| format!("scenario file {}: {key}", path.display());
+        let road = &scenario.road;
+        if road.radius_m.is_some() {
+            names.radius = key("road.radius_m");
+        }
+        if road.lane_width_m.is_some() {
+            names.lane_width = key("road.lane_width_m");
+        }
+        if road.obstacle_m.is_some() {
+            names.obstacle = key("road.obstacle_m");
+        }
+        names.appears = key("obstacle_appears_s");
         scenario.jitter.apply(&mut jitter);
         jitter
             .check()
             .map_err(|e| format!("scenario file {}: {e}", path.display()))?;
     }
+    // Before anything is generated: a huge obstacle distance would allocate
+    // a tube of that length.
+    check_ranges(&spec, appears_s, &names).map_err(|e| e.to_string())?;
     let schedule = TubeSchedule::new(&spec, appears_s)
         .and_then(|s| s.with_jitter(jitter))
         .map_err(|e| e.to_string())?;
