@@ -188,7 +188,12 @@ pub fn check_ranges(
     names: &InputNames,
 ) -> Result<(), ScenarioError> {
     let mut checks = vec![
-        (&names.lane_width, spec.lane_width_m, LANE_WIDTH_RANGE_M, "m"),
+        (
+            &names.lane_width,
+            spec.lane_width_m,
+            LANE_WIDTH_RANGE_M,
+            "m",
+        ),
         (&names.obstacle, spec.obstacle_m, OBSTACLE_RANGE_M, "m"),
         (&names.appears, appears_s, APPEARS_RANGE_S, "s"),
     ];

@@ -70,3 +70,56 @@ fn the_sim_waits_for_perception_stub_whatever_else_subscribes() {
         audit.len()
     );
 }
+
+/// Waits (bounded, polling the log file) until `file` contains `text`.
+fn log_says(processes: &Processes, file: &str, text: &str, within: Duration) -> bool {
+    let started = std::time::Instant::now();
+    while started.elapsed() < within {
+        if processes.read(file).contains(text) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    false
+}
+
+#[test]
+fn lockstep_peers_say_what_they_wait_for() {
+    let mut row = FaultRow::new("lockstep: perception-stub never started");
+    let mut processes = Processes::new("longwait");
+    let mut planner = processes.command("planner");
+    planner.args(["--lockstep", "--audit", "audit.jsonl"]);
+    processes.spawn("planner", planner);
+    let mut sim = processes.command("vehicle-sim");
+    sim.args(["--lockstep", "--run", "0.3", "--out", "trajectory.json"]);
+    processes.spawn("sim", sim);
+    let within = Duration::from_secs(10);
+    let planner_says = "still waiting for this cycle's tube on cis/tube";
+    let sim_says = "still waiting for the planner's command on cis/command";
+    assert!(
+        log_says(&processes, "planner.log", planner_says, within),
+        "{}",
+        processes.read("planner.log")
+    );
+    assert!(
+        log_says(&processes, "sim.log", sim_says, within),
+        "{}",
+        processes.read("sim.log")
+    );
+    // Once perception-stub comes, the run goes on and ends.
+    processes.spawn("perception", processes.command("perception-stub"));
+    assert!(
+        log_says(
+            &processes,
+            "trajectory.json",
+            "inside_tube",
+            Duration::from_secs(30)
+        ),
+        "{}",
+        processes.read("sim.log")
+    );
+    processes.stop();
+    row.behaviour = format!(
+        "after 2 s the planner logs \"{planner_says}\" and the sim \"{sim_says}\", once per cycle; perception-stub started then, the run completes"
+    );
+}

@@ -244,7 +244,14 @@ struct Pace {
     /// Paced lockstep: steps of this cycle still to run.
     paced_steps_left: u64,
     ticks_waiting: u64,
+    /// Lockstep: when the wait for the current cycle's command began, and
+    /// whether it was reported as long.
+    wait_started: std::time::Instant,
+    wait_reported: bool,
 }
+
+/// A lockstep wait longer than this is reported, once per cycle.
+const LONG_WAIT: Duration = Duration::from_secs(2);
 
 impl Sim {
     /// Handles one command; `Ok(true)` when the run is over.
@@ -269,6 +276,8 @@ impl Sim {
                     }
                 }
                 pace.waiting_since_step = Some(self.step);
+                pace.wait_started = std::time::Instant::now();
+                pace.wait_reported = false;
             }
             return Ok(false);
         }
@@ -298,8 +307,21 @@ impl Sim {
         Ok(false)
     }
 
-    /// Handles the tick; `Ok(true)` when the run is over.
-    fn on_tick(&mut self, pace: &mut Pace) -> Result<bool, String> {
+    /// Handles the tick; `Ok(true)` when the run is over. `planners`: the
+    /// publishers on the command topic now.
+    fn on_tick(&mut self, pace: &mut Pace, planners: usize) -> Result<bool, String> {
+        let waiting =
+            pace.lockstep && pace.paced_steps_left == 0 && pace.waiting_since_step.is_some();
+        if waiting && !pace.wait_reported && pace.wait_started.elapsed() > LONG_WAIT {
+            pace.wait_reported = true;
+            tracing::warn!(
+                cycle = self.cycle(),
+                waited_s = pace.wait_started.elapsed().as_secs_f64(),
+                planners,
+                "lockstep: still waiting for the planner's command on {} (is the planner running, and perception-stub, whose tube it waits for?)",
+                services::COMMAND
+            );
+        }
         if pace.lockstep && pace.paced_steps_left > 0 {
             self.advance()?;
             pace.paced_steps_left -= 1;
@@ -309,6 +331,8 @@ impl Sim {
             if pace.paced_steps_left == 0 {
                 pace.waiting_since_step = Some(self.step);
                 pace.ticks_waiting = 0;
+                pace.wait_started = std::time::Instant::now();
+                pace.wait_reported = false;
             }
         } else if pace.lockstep {
             pace.ticks_waiting += 1;
@@ -387,6 +411,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         waiting_since_step: Some(0),
         paced_steps_left: 0,
         ticks_waiting: 0,
+        wait_started: std::time::Instant::now(),
+        wait_reported: false,
     };
     let mut judged_tube: Option<DrivableTube> = None;
 
@@ -463,7 +489,7 @@ fn run(args: &Args) -> Result<ExitCode, String> {
                     return Ok(true);
                 }
             }
-            if id.has_event_from(&tick_guard) && sim.on_tick(&mut pace)? {
+            if id.has_event_from(&tick_guard) && sim.on_tick(&mut pace, commands.publishers())? {
                 return Ok(true);
             }
             Ok(false)

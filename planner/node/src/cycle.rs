@@ -46,7 +46,13 @@ pub struct Loop {
     cycles: u64,
     dropped: u64,
     rejected: u64,
+    /// Lockstep: the cycle whose tube is awaited, since when, and whether
+    /// the wait was reported as long.
+    tube_wait: Option<(u64, std::time::Instant, bool)>,
 }
+
+/// A lockstep wait for a tube longer than this is reported, once per cycle.
+const LONG_TUBE_WAIT: Duration = Duration::from_secs(2);
 
 impl Loop {
     pub fn new(
@@ -74,6 +80,7 @@ impl Loop {
             cycles: 0,
             dropped: 0,
             rejected: 0,
+            tube_wait: None,
         })
     }
 
@@ -168,12 +175,36 @@ impl Loop {
             // wait for it (lockstep always; real time until the deadline of
             // `tube_wait_left`), then plan with what there is.
             let waited_ns = monotonic_ns().saturating_sub(state.header.stamp_ns);
-            if self.lockstep || waited_ns < REAL_TIME_TUBE_WAIT_NS {
+            if self.lockstep {
+                self.report_long_tube_wait(state.cycle);
+                return Ok(());
+            }
+            if waited_ns < REAL_TIME_TUBE_WAIT_NS {
                 return Ok(());
             }
         }
         self.pending = None;
         self.run_cycle(state)
+    }
+
+    /// Lockstep waits for the cycle's tube as long as it takes (the sim
+    /// re-sends the state meanwhile); a long wait is said, once per cycle.
+    fn report_long_tube_wait(&mut self, cycle: u64) {
+        match &mut self.tube_wait {
+            Some((waiting_for, since, reported)) if *waiting_for == cycle => {
+                if !*reported && since.elapsed() > LONG_TUBE_WAIT {
+                    *reported = true;
+                    tracing::warn!(
+                        cycle,
+                        waited_s = since.elapsed().as_secs_f64(),
+                        last_tube_cycle = self.tube.as_ref().map(|t| t.cycle),
+                        "lockstep: still waiting for this cycle's tube on {} (is perception-stub running?)",
+                        services::TUBE
+                    );
+                }
+            }
+            _ => self.tube_wait = Some((cycle, std::time::Instant::now(), false)),
+        }
     }
 
     fn run_cycle(&mut self, state: StateMsg) -> Result<(), String> {
