@@ -22,6 +22,7 @@ pub mod rk4;
 pub mod road;
 pub mod sensor;
 pub mod state;
+pub mod stats;
 pub mod steady;
 pub mod text;
 pub mod tube;

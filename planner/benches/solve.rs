@@ -12,8 +12,7 @@ use cis_planner::{
 
 fn percentile(samples: &mut [f64], q: f64) -> f64 {
     samples.sort_by(f64::total_cmp);
-    let rank = ((samples.len() as f64 - 1.0) * q).round() as usize;
-    samples[rank]
+    cis_core::stats::nearest_rank(samples, q).unwrap_or(f64::NAN)
 }
 
 fn report(name: &str, times_ms: &mut [f64], iterations: &mut [f64], peak: f64) {

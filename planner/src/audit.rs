@@ -189,10 +189,10 @@ pub const REPORTED: [&str; 9] = [
     "command_to_apply_ns",
 ];
 
-/// Nearest-rank percentile of sorted values.
+/// Nearest-rank percentile of sorted, non-empty values (the stack's one
+/// definition, `cis_core::stats`).
 fn rank(sorted: &[f64], q: f64) -> f64 {
-    let index = ((sorted.len() as f64) * q).ceil().max(1.0) as usize - 1;
-    sorted[index.min(sorted.len() - 1)]
+    cis_core::stats::nearest_rank(sorted, q).unwrap_or(f64::NAN)
 }
 
 /// Reads JSON lines (one per cycle) and summarises them.

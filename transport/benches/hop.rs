@@ -106,7 +106,7 @@ fn measure<M: WireMessage>(
 
 fn report(name: &str, mut us: Vec<f64>) {
     us.sort_by(f64::total_cmp);
-    let at = |q: f64| us[((us.len() as f64 - 1.0) * q).round() as usize];
+    let at = |q: f64| cis_core::stats::nearest_rank(&us, q).unwrap_or(f64::NAN);
     println!(
         "{name:<28} n={:<5} median {:>7.1} us  p99 {:>7.1} us  max {:>8.1} us",
         us.len(),

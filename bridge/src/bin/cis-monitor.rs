@@ -84,15 +84,36 @@ impl KeyStats {
         }
     }
 
+    /// The stack's one percentile definition (nearest rank), as `cis audit`.
     fn percentile(&self, q: f64) -> Option<f64> {
-        let mut sorted = self.hops_us.clone();
-        sorted.sort_by(f64::total_cmp);
-        (!sorted.is_empty()).then(|| sorted[((sorted.len() - 1) as f64 * q).round() as usize])
+        cis_core::stats::nearest_rank(&cis_core::stats::sorted(self.hops_us.clone()), q)
     }
 }
 
-const NOTHING_RECEIVED: &str =
-    "nothing received (is the endpoint right, and are the certificates accepted?)";
+/// Why the monitor stopped early; each has its exit code.
+#[derive(Debug, thiserror::Error)]
+enum MonitorError {
+    /// Exit 3: distinguishable from bad arguments or a broken session.
+    #[error("nothing received (is the endpoint right, and are the certificates accepted?)")]
+    NothingReceived,
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl From<String> for MonitorError {
+    fn from(message: String) -> Self {
+        Self::Failed(message)
+    }
+}
+
+impl MonitorError {
+    fn exit_code(&self) -> u8 {
+        match self {
+            Self::NothingReceived => 3,
+            Self::Failed(_) => 2,
+        }
+    }
+}
 
 fn main() -> ExitCode {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -106,18 +127,18 @@ fn main() -> ExitCode {
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("cis-monitor: {message}");
-            ExitCode::from(if message == NOTHING_RECEIVED { 3 } else { 2 })
+        Err(error) => {
+            eprintln!("cis-monitor: {error}");
+            ExitCode::from(error.exit_code())
         }
     }
 }
 
-fn run(args: &Args) -> Result<(), String> {
+fn run(args: &Args) -> Result<(), MonitorError> {
     check_vehicle_id(&args.vehicle_id)?;
     let session = cis_bridge::open_session(args.zenoh_config.as_deref(), &[], &args.connect)?;
     if args.raw_json_mirror {
-        return raw_json_mirror(args, session);
+        return Ok(raw_json_mirror(args, session)?);
     }
     // The postcard keys only (not the JSON mirror). Each sample is stamped
     // in Zenoh's delivery callback, so the hop latency ends where Zenoh hands
@@ -160,13 +181,15 @@ fn run(args: &Args) -> Result<(), String> {
                 }
                 if let Some(limit) = args.give_up_after {
                     if last_sample.is_none() && started.elapsed().as_secs_f64() > limit {
-                        return Err(NOTHING_RECEIVED.into());
+                        return Err(MonitorError::NothingReceived);
                     }
                 }
                 continue;
             }
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                return Err("receive: the Zenoh subscriber closed".into())
+                return Err(MonitorError::Failed(
+                    "receive: the Zenoh subscriber closed".into(),
+                ))
             }
         };
         last_sample = Some(Instant::now());
@@ -235,7 +258,7 @@ fn run(args: &Args) -> Result<(), String> {
     session
         .close()
         .wait()
-        .map_err(|e| format!("zenoh close: {e}"))
+        .map_err(|e| MonitorError::Failed(format!("zenoh close: {e}")))
 }
 
 /// Prints the JSON mirror's samples as they are: no decoding of ours.

@@ -70,15 +70,8 @@ pub struct Percentiles {
 
 impl Percentiles {
     pub fn of(values: impl Iterator<Item = f64>) -> Self {
-        let mut v: Vec<f64> = values.collect();
-        v.sort_by(f64::total_cmp);
-        let at = |q: f64| {
-            if v.is_empty() {
-                return f64::NAN;
-            }
-            let rank = (q * v.len() as f64).ceil() as usize;
-            v[rank.clamp(1, v.len()) - 1]
-        };
+        let v = cis_core::stats::sorted(values.collect());
+        let at = |q: f64| cis_core::stats::nearest_rank(&v, q).unwrap_or(f64::NAN);
         Self {
             p50: at(0.5),
             p90: at(0.9),
