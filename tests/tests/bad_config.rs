@@ -102,3 +102,76 @@ fn malformed_files_are_refused_with_file_line_and_field() {
             .join("; ")
     );
 }
+
+#[test]
+fn out_of_range_road_inputs_are_refused_naming_the_users_input() {
+    let mut row = FaultRow::new("out-of-range road inputs (perception-stub)");
+    let processes = Processes::new("bad-road");
+    let write = |name: &str, text: &str| {
+        let path = processes.dir.join(name);
+        std::fs::write(&path, text).expect("write file");
+        path.display().to_string()
+    };
+    let wide = write("wide.toml", "[road]\nlane_width_m = 1e6\n");
+    let late = write("late.toml", "obstacle_appears_s = 1e300\n");
+    let flat = write("flat.toml", "[road]\nradius_m = 1e308\n");
+    let far = write("far.toml", "[road]\nobstacle_m = 1e9\n");
+    let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        // Bounded before anything is allocated (it used to allocate GBs).
+        (vec!["--obstacle", "1e9"], vec!["--obstacle", "1e9"]),
+        // Checked at start-up, not at the first state.
+        (vec!["--obstacle", "1e6"], vec!["--obstacle", "1e6"]),
+        (vec!["--lane-width", "1e6"], vec!["--lane-width"]),
+        (vec!["--radius", "1e308"], vec!["--radius", "1e308"]),
+        (
+            vec!["--obstacle-appears", "1e300"],
+            vec!["--obstacle-appears", "1e300"],
+        ),
+        (vec!["--scenario-file", &wide], vec!["road.lane_width_m"]),
+        (
+            vec!["--scenario-file", &late],
+            vec!["obstacle_appears_s", "1e300"],
+        ),
+        (
+            vec!["--scenario-file", &flat],
+            vec!["road.radius_m", "1e308"],
+        ),
+        (
+            vec!["--scenario-file", &far],
+            vec!["road.obstacle_m", "1e9"],
+        ),
+    ];
+    let mut lines = Vec::new();
+    for (args, wanted) in &cases {
+        let mut args = args.clone();
+        args.push("--print-json");
+        let started = std::time::Instant::now();
+        let refusal = run(&processes, "perception-stub", &args);
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(5),
+            "{args:?} refused at once"
+        );
+        assert_refused(&refusal, wanted);
+        assert!(
+            !refusal.stderr.contains("radius") || wanted.iter().any(|w| w.contains("radius")),
+            "{}",
+            refusal.stderr
+        );
+        assert!(
+            refusal.stderr.len() < 200,
+            "a short line: {}",
+            refusal.stderr
+        );
+        lines.push(
+            refusal
+                .stderr
+                .replace(&format!("{}/", processes.dir.display()), ""),
+        );
+    }
+    row.behaviour = format!(
+        "{} inputs refused at once, one line naming the flag or the scenario key, e.g. \"{}\"; \"{}\"",
+        cases.len(),
+        lines[0],
+        lines[6]
+    );
+}
