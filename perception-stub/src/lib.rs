@@ -315,6 +315,44 @@ impl TubeSchedule {
     }
 }
 
+/// Checks that `tube` is valid and fits one wire message, as the planner
+/// and the transport will judge it: better at start-up than at the first state.
+fn check_publishable(
+    tube: &DrivableTube,
+    spec: &RoadSpec,
+    appears_s: f64,
+) -> Result<(), ScenarioError> {
+    let inputs = || {
+        format!(
+            "an obstacle at {} m appearing at {} s",
+            compact(spec.obstacle_m),
+            compact(appears_s)
+        )
+    };
+    tube.validate(DEFAULT_MAX_QUADRANGLES)
+        .map_err(|e| ScenarioError::InvalidTube {
+            inputs: inputs(),
+            reason: e.to_string(),
+        })?;
+    let message = TubeMsg {
+        header: Header {
+            version: WIRE_VERSION,
+            sequence: u64::MAX,
+            publisher_id: u32::MAX,
+            stamp_ns: u64::MAX,
+        },
+        tube: tube.clone(),
+        obstacle_present: true,
+        cycle: u64::MAX,
+    };
+    let mut buffer = vec![0; MAX_MESSAGE_BYTES];
+    wire::encode_into(&message, &mut buffer).map_err(|e| ScenarioError::InvalidTube {
+        inputs: inputs(),
+        reason: format!("it does not fit a message: {e}"),
+    })?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -403,42 +441,4 @@ mod tests {
         );
         std::fs::remove_dir_all(dir).ok();
     }
-}
-
-/// Checks that `tube` is valid and fits one wire message, as the planner
-/// and the transport will judge it: better at start-up than at the first state.
-fn check_publishable(
-    tube: &DrivableTube,
-    spec: &RoadSpec,
-    appears_s: f64,
-) -> Result<(), ScenarioError> {
-    let inputs = || {
-        format!(
-            "an obstacle at {} m appearing at {} s",
-            compact(spec.obstacle_m),
-            compact(appears_s)
-        )
-    };
-    tube.validate(DEFAULT_MAX_QUADRANGLES)
-        .map_err(|e| ScenarioError::InvalidTube {
-            inputs: inputs(),
-            reason: e.to_string(),
-        })?;
-    let message = TubeMsg {
-        header: Header {
-            version: WIRE_VERSION,
-            sequence: u64::MAX,
-            publisher_id: u32::MAX,
-            stamp_ns: u64::MAX,
-        },
-        tube: tube.clone(),
-        obstacle_present: true,
-        cycle: u64::MAX,
-    };
-    let mut buffer = vec![0; MAX_MESSAGE_BYTES];
-    wire::encode_into(&message, &mut buffer).map_err(|e| ScenarioError::InvalidTube {
-        inputs: inputs(),
-        reason: format!("it does not fit a message: {e}"),
-    })?;
-    Ok(())
 }

@@ -142,6 +142,8 @@ fn out_of_range_road_inputs_are_refused_naming_the_users_input() {
         ),
     ];
     let mut lines = Vec::new();
+    // Built before the clock starts.
+    cis_tests::bin_dir();
     for (args, wanted) in &cases {
         let mut args = args.clone();
         args.push("--print-json");
