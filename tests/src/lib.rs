@@ -30,6 +30,9 @@ pub fn bin_dir() -> PathBuf {
                 // The whole workspace, as `cargo test --workspace` resolves its
                 // features, so the binaries reuse that build's artifacts.
                 .args(["build", "--release", "--quiet", "--workspace", "--bins"])
+                // Cargo sets it for this test; ring's build script tracks it,
+                // so passing it on rebuilt ring and zenoh on every run.
+                .env_remove("CARGO_MANIFEST_DIR")
                 .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
                 .status()
                 .expect("run cargo build");
@@ -99,6 +102,14 @@ impl Processes {
             .any(|(n, child)| n == name && matches!(child.try_wait(), Ok(None)))
     }
 
+    /// The process id of the named background process.
+    pub fn pid(&self, name: &str) -> Option<u32> {
+        self.children
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, child)| child.id())
+    }
+
     /// kill -9 of the named background process.
     pub fn kill(&mut self, name: &str) {
         if let Some(index) = self.children.iter().position(|(n, _)| n == name) {
@@ -156,7 +167,14 @@ impl Processes {
     pub fn realtime_sim(&self, run_s: &str, out: &str) -> Command {
         let mut command = self.command("vehicle-sim");
         command
-            .args(["--run", run_s, "--out", out, "--wait-for-subscribers", "2"])
+            .args([
+                "--run",
+                run_s,
+                "--out",
+                out,
+                "--wait-for",
+                "planner,perception-stub",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         command
