@@ -46,7 +46,7 @@ print(r["seeds"]["sensor"], r["seeds"]["jitter"], r["plant"]["tube_jitter_m"])
   "$bin/planner" --audit "$dir/audit.jsonl" 2> "$dir/planner.log" &
   pids+=($!)
   set +e
-  "$bin/vehicle-sim" --wait-for-subscribers 2 --run 3 --plant "$dir/plant.toml" \
+  "$bin/vehicle-sim" --wait-for planner,perception-stub --run 3 --plant "$dir/plant.toml" \
     --noise-seed "$sensor_seed" --out "$dir/trajectory.json" 2> "$dir/vehicle-sim.log"
   echo "$?" > "$dir/sim-exit"
   set -e
