@@ -181,15 +181,22 @@ impl PlantEstimator {
     /// share of its uncertainty and its lead, and the estimated yaw inertia.
     pub fn params(&self) -> VehicleParams {
         let k = self.options.friction_confidence_sigmas;
-        let mut cautious = self.filter.grip();
+        let estimate = self.filter.grip();
         let covariance = self.filter.grip_covariance();
         let lead = self.options.friction_lead;
         let prior = nominal_grip(&self.nominal);
+        let prior_sigma = self.options.friction_prior_sigma;
+        let mut cautious = estimate;
         for axle in [MU_FRONT, MU_REAR] {
             let sigma = covariance[(axle, axle)].max(0.0).sqrt();
-            cautious[axle] -= k * sigma;
-            let fade = (sigma / self.options.friction_prior_sigma).min(1.0);
-            cautious[axle] -= lead * (prior[axle] - self.filter.grip()[axle]).max(0.0) * fade;
+            // No prior uncertainty: nothing is learnt, nothing to lead.
+            let fade = if prior_sigma > 0.0 {
+                (sigma / prior_sigma).min(1.0)
+            } else {
+                0.0
+            };
+            let drop = (prior[axle] - estimate[axle]).max(0.0);
+            cautious[axle] -= k * sigma + lead * drop * fade;
         }
         self.params_for(&clamped(cautious))
     }
