@@ -47,6 +47,7 @@ impl Sqp {
         &mut self,
         info: &mut SqpInfo,
         mut lowered_from: Option<f64>,
+        violation: f64,
     ) -> Result<f64, QpError> {
         let nc = self.layout.controls;
         let mut raised_from: Option<(f64, f64)> = None;
@@ -91,8 +92,12 @@ impl Sqp {
                 .any(|d| d.abs() >= 0.99 * self.trust_radius);
             // A step held by the trust region may not reach feasibility:
             // that is no reason for a larger penalty.
+            // ... unless the QP keeps nearly all of the violation: then the
+            // penalty, not the trust region, is what holds the step back.
+            let held_by_trust_region = on_trust_boundary
+                && !(std::env::var("CIS_RAISE").is_ok() && elastic > 0.9 * violation);
             if elastic <= self.settings.feasibility_tolerance
-                || on_trust_boundary
+                || held_by_trust_region
                 || reverted
                 || self.penalty >= self.settings.max_penalty
             {
