@@ -13,7 +13,6 @@
 //! matrix, shifted by one interval.
 
 pub mod bfgs;
-mod hessian;
 pub mod qp;
 mod rows;
 mod screen;
@@ -28,7 +27,7 @@ use crate::options::{ConstraintForm, ObjectiveForm, PlannerOptions, SEED_RHO};
 use bfgs::DampedBfgs;
 use qp::QpWorkspace;
 use rows::QpRows;
-pub use settings::{HessianUse, SqpInfo, SqpSettings, SqpStatus};
+pub use settings::{SqpInfo, SqpSettings, SqpStatus};
 
 /// The OCP layout the SQP works on: per-point slip and edge rows, controls only.
 pub fn sqp_options(options: &PlannerOptions) -> PlannerOptions {
@@ -68,16 +67,6 @@ pub struct Sqp {
     /// The peak at the last consecutive feasible iterations, oldest first.
     recent_peaks: Vec<f64>,
     shifted_rows: Vec<Option<usize>>,
-    /// The finite-difference Hessian's scratch: its own workspace, so the
-    /// current point's evaluation stays valid.
-    fd_eval: Workspace,
-    fd_point: Vec<f64>,
-    fd_g: Vec<f64>,
-    fd_sparse: Vec<f64>,
-    fd_jacobian: Vec<f64>,
-    fd_gradient: Vec<f64>,
-    fd_base: Vec<f64>,
-    fd_columns: Vec<f64>,
 }
 
 impl Sqp {
@@ -126,14 +115,6 @@ impl Sqp {
             active_hint: Vec::with_capacity(n),
             recent_peaks: Vec::with_capacity(settings.plateau_iterations),
             shifted_rows: rows.shifted_rows(&layout),
-            fd_eval: Workspace::new(&layout),
-            fd_point: vec![0.0; nc],
-            fd_g: vec![0.0; layout.constraints],
-            fd_sparse: vec![0.0; layout.jacobian_nonzeros()],
-            fd_jacobian: vec![0.0; layout.constraints * nc],
-            fd_gradient: vec![0.0; nc],
-            fd_base: vec![0.0; nc],
-            fd_columns: vec![0.0; nc * nc],
             dense_index,
             rows,
             layout,
@@ -196,7 +177,6 @@ impl Sqp {
             rejected_steps: 0,
             corrections: 0,
             hessian_resets: 0,
-            hessian_evaluations: 0,
             trust_radius: self.trust_radius,
             penalty: self.penalty,
             violation: f64::INFINITY,
@@ -214,9 +194,6 @@ impl Sqp {
         self.recent_peaks.clear();
         let mut stalled = 0;
         self.trust_radius = self.settings.initial_trust_radius;
-        let mut second_order = self.settings.hessian == HessianUse::Always;
-        // The matrix is the finite-difference Hessian at the current point.
-        let mut hessian_fresh = false;
         loop {
             info.violation = violation;
             info.peak_deg = s;
@@ -237,15 +214,6 @@ impl Sqp {
             }
             self.rows
                 .fill_bounds(u, s, &self.rate_max, self.trust_radius, peak_bounds);
-            // The first iteration has no multipliers yet.
-            if second_order && !hessian_fresh && info.iterations > 1 {
-                if !self.finite_difference_hessian(data, u) {
-                    info.status = SqpStatus::EvaluationFailed;
-                    return (s, info);
-                }
-                info.hessian_evaluations += 1;
-                hessian_fresh = true;
-            }
             let lowered_from = if violation <= self.settings.feasibility_tolerance {
                 self.lower_penalty()
             } else {
@@ -326,7 +294,6 @@ impl Sqp {
             }
             let Some((trial_s, trial_violation)) = accepted else {
                 info.rejected_steps += 1;
-                second_order |= self.settings.hessian == HessianUse::AfterRejection;
                 self.trust_radius = 0.5 * step_size;
                 if self.trust_radius < self.settings.min_trust_radius {
                     info.status = SqpStatus::TrustRegionCollapsed;
@@ -335,16 +302,8 @@ impl Sqp {
                 continue;
             };
             let actual = merit - (trial_s + self.penalty * trial_violation);
-            tracing::trace!(
-                ratio = actual / predicted,
-                trial_s,
-                trial_violation,
-                "sqp step accepted"
-            );
-            let grow_at: f64 = std::env::var("CIS_GROW_AT").ok().and_then(|s| s.parse().ok()).unwrap_or(0.75);
-            let grow_by: f64 = std::env::var("CIS_GROW_BY").ok().and_then(|s| s.parse().ok()).unwrap_or(2.0);
-            if actual >= grow_at * predicted && step_size >= 0.99 * self.trust_radius {
-                self.trust_radius = (grow_by * self.trust_radius).min(self.settings.max_trust_radius);
+            if actual >= 0.75 * predicted && step_size >= 0.99 * self.trust_radius {
+                self.trust_radius = (2.0 * self.trust_radius).min(self.settings.max_trust_radius);
             }
             s = trial_s;
             violation = trial_violation;
@@ -353,7 +312,6 @@ impl Sqp {
                 return (s, info);
             }
             rows_filled = false;
-            hessian_fresh = false;
         }
     }
 }

@@ -40,24 +40,9 @@ pub struct SqpSettings {
     pub initial_trust_radius: f64,
     pub max_trust_radius: f64,
     pub min_trust_radius: f64,
-    /// When the finite-difference Lagrangian Hessian replaces the
-    /// quasi-Newton matrix.
-    pub hessian: HessianUse,
-    /// The modified Hessian's smallest eigenvalue: this fraction of its
-    /// largest, and at least `hessian_floor`.
-    pub hessian_floor_relative: f64,
-    pub hessian_floor: f64,
-}
-
-/// Where the SQP takes second-order information from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HessianUse {
-    /// Damped BFGS only.
-    Bfgs,
-    /// The finite-difference Hessian at every iteration after the first.
-    Always,
-    /// The finite-difference Hessian after a rejected step (BFGS until then).
-    AfterRejection,
+    /// A QP on the trust region's boundary whose elastic variable keeps
+    /// more than this fraction of the violation gets a larger penalty.
+    pub keep_violation: f64,
 }
 
 impl Default for SqpSettings {
@@ -65,7 +50,7 @@ impl Default for SqpSettings {
         Self {
             // A spinning-car start converges in 290; a deadline cuts sooner.
             max_iterations: 400,
-            initial_hessian: std::env::var("CIS_SQP_H0").ok().and_then(|s| s.parse().ok()).unwrap_or(1e-2),
+            initial_hessian: 1e-2,
             peak_curvature: 1e-4,
             elastic_curvature: 1e-6,
             initial_penalty: 100.0,
@@ -81,13 +66,7 @@ impl Default for SqpSettings {
             initial_trust_radius: 1.0,
             max_trust_radius: 2.0,
             min_trust_radius: 1e-10,
-            hessian: match std::env::var("CIS_SQP_HESSIAN").as_deref() {
-                Ok("always") => HessianUse::Always,
-                Ok("rejection") => HessianUse::AfterRejection,
-                _ => HessianUse::Bfgs,
-            },
-            hessian_floor_relative: std::env::var("CIS_SQP_FLOOR").ok().and_then(|s| s.parse().ok()).unwrap_or(1e-6),
-            hessian_floor: 1e-6,
+            keep_violation: 0.9,
         }
     }
 }
@@ -121,8 +100,6 @@ pub struct SqpInfo {
     pub hessian_resets: usize,
     /// Second-order corrections accepted.
     pub corrections: usize,
-    /// Finite-difference Hessians evaluated.
-    pub hessian_evaluations: usize,
     pub penalty: f64,
     /// The trust region's radius on the control step at the end, rad/s.
     pub trust_radius: f64,

@@ -91,11 +91,13 @@ impl Sqp {
                 .iter()
                 .any(|d| d.abs() >= 0.99 * self.trust_radius);
             // A step held by the trust region may not reach feasibility:
-            // that is no reason for a larger penalty.
-            // ... unless the QP keeps nearly all of the violation: then the
-            // penalty, not the trust region, is what holds the step back.
-            let held_by_trust_region = on_trust_boundary
-                && !(std::env::var("CIS_RAISE").is_ok() && elastic > 0.9 * violation);
+            // that is no reason for a larger penalty, unless the QP keeps
+            // nearly all of the violation. Then the penalty is what holds it
+            // back: at the envelope's edge (outside, 35 m/s, 42.5 m) the SQP
+            // sat at penalty 100 with the elastic variable at the violation
+            // until it called a feasible problem infeasible.
+            let held_by_trust_region =
+                on_trust_boundary && elastic <= self.settings.keep_violation * violation;
             if elastic <= self.settings.feasibility_tolerance
                 || held_by_trust_region
                 || reverted
