@@ -5,6 +5,10 @@
 
 use std::time::Instant;
 
+#[path = "../tests/common/scenarios.rs"]
+#[allow(dead_code)]
+mod scenarios;
+
 use cis_core::road::{generate, RoadSpec};
 use cis_planner::{
     ConstraintForm, ObjectiveForm, Plan, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO,
@@ -25,7 +29,7 @@ fn report(name: &str, times_ms: &mut [f64], iterations: &mut [f64], peak: f64) {
     let n = times_ms.len();
     let (median, p99) = (percentile(times_ms, 0.5), percentile(times_ms, 0.99));
     let iters = percentile(iterations, 0.5);
-    println!("{name:<40} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  {peak}");
+    println!("{name:<50} n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  median iterations {iters:>5.0}  {peak}");
 }
 
 fn main() {
@@ -35,6 +39,10 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     let base = PlannerOptions::default();
+    scenario_list(&base, samples);
+    if std::env::var_os("CIS_BENCH_SCENARIOS_ONLY").is_some() {
+        return;
+    }
     let scenario = generate(&RoadSpec::default(), &base.params).expect("seed scenario");
     // Both solvers in one run: compare their ratio, not absolute figures.
     for (label, solver) in [("sqp", SolverKind::Sqp), ("ipopt", SolverKind::Ipopt)] {
@@ -178,4 +186,44 @@ fn infeasible_cycle(label: &str, options: &PlannerOptions, samples: usize) {
         &mut iterations,
         f64::NAN,
     );
+}
+
+/// Cold SQP solves over issue 15's scenario list, each with a fresh
+/// planner (nothing carried over between samples but the allocations).
+fn scenario_list(base: &PlannerOptions, samples: usize) {
+    let mut list = scenarios::feasible();
+    list.push(scenarios::envelope_edge());
+    for scenario in list {
+        let options = PlannerOptions {
+            four_wheel: scenario.four_wheel,
+            ..base.clone()
+        };
+        let road = generate(&scenario.spec, &options.params).expect(scenario.name);
+        let (mut times_ms, mut iterations) = (Vec::new(), Vec::new());
+        let mut peak = f64::NAN;
+        for _ in 0..samples {
+            let mut planner = Planner::new(options.clone()).expect("planner");
+            let started = Instant::now();
+            let result = planner.solve(&road.initial_state, &road.tube, None);
+            times_ms.push(started.elapsed().as_secs_f64() * 1e3);
+            match result {
+                Ok(plan) => {
+                    iterations.push(plan.info.iterations as f64);
+                    peak = plan.peak_slip_deg;
+                }
+                // Reported as "no plan", with the rejected solve's iterations.
+                Err(PlanError::Infeasible { rejected, .. }) => {
+                    iterations.push(rejected.info.iterations as f64);
+                    peak = f64::NAN;
+                }
+                Err(e) => panic!("{}: {e}", scenario.name),
+            }
+        }
+        report(
+            &format!("sqp, cold, {}", scenario.name),
+            &mut times_ms,
+            &mut iterations,
+            peak,
+        );
+    }
 }
