@@ -43,6 +43,9 @@ pub struct SqpSettings {
     /// A QP on the trust region's boundary whose elastic variable keeps
     /// more than this fraction of the violation gets a larger penalty.
     pub keep_violation: f64,
+    /// Second-order corrections tried on a rejected step, each from the
+    /// last one's trial point.
+    pub max_corrections: usize,
 }
 
 impl Default for SqpSettings {
@@ -67,6 +70,10 @@ impl Default for SqpSettings {
             max_trust_radius: 2.0,
             min_trust_radius: 1e-10,
             keep_violation: 0.9,
+            // One correction left the inside change alternating between a
+            // rejected full step and a halved trust region; five let the
+            // terminal offset's curvature be corrected.
+            max_corrections: 5,
         }
     }
 }

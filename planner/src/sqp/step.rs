@@ -204,8 +204,11 @@ impl Sqp {
 
     /// Re-solves the QP with each relaxed row's value taken at the rejected
     /// full step `(self.trial, self.trial_g)`, less its linear change there,
-    /// and tries the corrected step. On success the trial point is the
-    /// corrected one; otherwise the step and rows are restored.
+    /// and tries the corrected step; again from each corrected step that
+    /// fails, up to `max_corrections` (a correction changes the step, and a
+    /// strongly curved row, the terminal offset, then needs another). On
+    /// success the trial point is the corrected one; otherwise the step and
+    /// rows are restored.
     pub(super) fn second_order_correction(
         &mut self,
         data: &ProblemData,
@@ -217,19 +220,27 @@ impl Sqp {
         let nc = self.layout.controls;
         let n = nc + 2;
         self.saved_step.copy_from_slice(&self.step);
-        let full_s = s + self.step[nc];
-        for (i, row) in self.rows.relaxed.iter().enumerate() {
-            let a = &self.rows.a[i * n..(i + 1) * n];
-            let linear: f64 = a[..=nc].iter().zip(&self.step).map(|(a, d)| a * d).sum();
-            self.rows.b[i] = row.value(&self.trial_g, full_s) - linear;
+        let mut result = None;
+        for _ in 0..self.settings.max_corrections {
+            // The step and trial point of the last try, the full step's first.
+            let trial_s = s + self.step[nc];
+            for (i, row) in self.rows.relaxed.iter().enumerate() {
+                let a = &self.rows.a[i * n..(i + 1) * n];
+                let linear: f64 = a[..=nc].iter().zip(&self.step).map(|(a, d)| a * d).sum();
+                self.rows.b[i] = row.value(&self.trial_g, trial_s) - linear;
+            }
+            let Some(tried) = self
+                .solve_qp()
+                .ok()
+                .and_then(|()| self.try_step(data, u, peak_bounds))
+            else {
+                break;
+            };
+            if tried.0 + self.penalty * tried.1 <= merit_to_beat {
+                result = Some(tried);
+                break;
+            }
         }
-        let result = self
-            .solve_qp()
-            .ok()
-            .and_then(|()| self.try_step(data, u, peak_bounds))
-            .filter(|&(trial_s, trial_violation)| {
-                trial_s + self.penalty * trial_violation <= merit_to_beat
-            });
         if result.is_none() {
             self.step.copy_from_slice(&self.saved_step);
             for (i, row) in self.rows.relaxed.iter().enumerate() {
