@@ -159,7 +159,8 @@ fn cold_and_warm(
 }
 
 /// One MPC cycle that meets an infeasible scenario (obstacle 12 m) with the
-/// real-time 80 ms deadline: how long until it has commanded the fallback.
+/// real-time 80 ms deadline: how long until it has commanded the fallback
+/// (or the recovery plan).
 fn infeasible_cycle(label: &str, options: &PlannerOptions, samples: usize) {
     let spec = RoadSpec {
         obstacle_m: 12.0,
@@ -177,7 +178,13 @@ fn infeasible_cycle(label: &str, options: &PlannerOptions, samples: usize) {
         let started = Instant::now();
         let decision = mpc.cycle(0, &close.initial_state, &close.tube, true);
         cycle_ms.push(started.elapsed().as_secs_f64() * 1e3);
-        assert_eq!(decision.kind, cis_core::wire::CommandKind::Fallback);
+        // No verified plan: the flagged recovery plan, or the fallback.
+        use cis_core::wire::CommandKind::{Fallback, Recovery};
+        assert!(
+            matches!(decision.kind, Fallback | Recovery),
+            "{:?}",
+            decision.kind
+        );
         iterations.push(decision.iterations as f64);
     }
     report(
