@@ -221,6 +221,7 @@ impl Sqp {
         let n = nc + 2;
         self.saved_step.copy_from_slice(&self.step);
         let mut result = None;
+        let mut last_merit = f64::INFINITY;
         for _ in 0..self.settings.max_corrections {
             // The step and trial point of the last try, the full step's first.
             let trial_s = s + self.step[nc];
@@ -236,10 +237,17 @@ impl Sqp {
             else {
                 break;
             };
-            if tried.0 + self.penalty * tried.1 <= merit_to_beat {
+            let merit = tried.0 + self.penalty * tried.1;
+            if merit <= merit_to_beat {
                 result = Some(tried);
                 break;
             }
+            // Corrections that stop improving will not reach the bar (far
+            // from feasibility, where the rows' curvature is not the issue).
+            if merit >= last_merit {
+                break;
+            }
+            last_merit = merit;
         }
         if result.is_none() {
             self.step.copy_from_slice(&self.saved_step);
