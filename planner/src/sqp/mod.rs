@@ -8,8 +8,8 @@
 //! which touches only the rows it makes active, with a damped BFGS Hessian
 //! over the controls ([`bfgs`]). Globalised as Fletcher's Sl-infinity QP: an
 //! l-infinity exact penalty (one elastic variable in every QP, so no QP is
-//! ever infeasible) with a box trust region on the control step, and a
-//! second-order correction against the Maratos effect. A warm solve keeps the quasi-Newton
+//! ever infeasible) with a box trust region on the control step, and
+//! repeated second-order corrections against the Maratos effect. A warm solve keeps the quasi-Newton
 //! matrix, shifted by one interval.
 
 pub mod bfgs;
