@@ -80,30 +80,9 @@ fn neither_solver_verifies_a_plan_where_none_exists() {
 }
 
 /// The envelope's edge cell (outside, 35 m/s, 42.5 m): the SQP used to call
-/// it infeasible while IPOPT verified a plan. Now it verifies one by itself,
-/// no worse than the neighbouring 42 m cell's peak.
+/// it infeasible while IPOPT verified a plan, then (a larger penalty on the
+/// trust region's boundary) stopped at a local optimum 0.46 deg above it.
 #[test]
-fn the_sqp_verifies_a_plan_at_the_envelopes_edge() {
-    let (sqp, ipopt) = verified_peaks(&scenarios::envelope_edge());
-    let closer = verified_peaks(&Scenario {
-        name: "outside, r 500, 42 m",
-        spec: cis_core::road::RoadSpec {
-            obstacle_m: 42.0,
-            ..scenarios::envelope_edge().spec
-        },
-        four_wheel: false,
-    });
-    assert!(
-        sqp >= ipopt - PEAK_AGREEMENT_DEG,
-        "SQP {sqp} below IPOPT {ipopt}"
-    );
-    assert!(sqp < closer.0, "42.5 m: {sqp} deg, 42 m: {} deg", closer.0);
-}
-
-/// Open (issue 15 §3): at the edge cell the SQP's plan is a local optimum,
-/// 0.46 deg above IPOPT's 6.158 deg.
-#[test]
-#[ignore = "open: the SQP stops at a local optimum at 42.5 m"]
 fn the_sqp_reaches_ipopts_peak_at_the_envelopes_edge() {
     let (sqp, ipopt) = verified_peaks(&scenarios::envelope_edge());
     assert!(

@@ -66,7 +66,10 @@ impl Default for SqpSettings {
             plateau_feasibility_tolerance: 1e-6,
             max_qp_changes: 2000,
             max_stalled_iterations: 15,
-            initial_trust_radius: 1.0,
+            // Half a rad/s: from 1 the first steps at the envelope's edge
+            // (outside, 42.5 m) led into a local optimum 0.46 deg above
+            // IPOPT's; from 0.5 the SQP reaches IPOPT's.
+            initial_trust_radius: 0.5,
             max_trust_radius: 2.0,
             min_trust_radius: 1e-10,
             keep_violation: 0.9,

@@ -71,7 +71,7 @@ pub fn feasible() -> Vec<Scenario> {
     ]
 }
 
-/// The envelope's edge cell where the SQP's verified plan is a local
+/// The envelope's edge cell where the SQP once found no plan, then a local
 /// optimum above IPOPT's (outside, r 500, 42.5 m).
 pub fn envelope_edge() -> Scenario {
     scenario(
