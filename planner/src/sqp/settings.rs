@@ -40,6 +40,12 @@ pub struct SqpSettings {
     pub initial_trust_radius: f64,
     pub max_trust_radius: f64,
     pub min_trust_radius: f64,
+    /// A QP on the trust region's boundary whose elastic variable keeps
+    /// more than this fraction of the violation gets a larger penalty.
+    pub keep_violation: f64,
+    /// Second-order corrections tried on a rejected step, each from the
+    /// last one's trial point.
+    pub max_corrections: usize,
 }
 
 impl Default for SqpSettings {
@@ -60,9 +66,17 @@ impl Default for SqpSettings {
             plateau_feasibility_tolerance: 1e-6,
             max_qp_changes: 2000,
             max_stalled_iterations: 15,
-            initial_trust_radius: 1.0,
+            // Half a rad/s: from 1 the first steps at the envelope's edge
+            // (outside, 42.5 m) led into a local optimum 0.46 deg above
+            // IPOPT's; from 0.5 the SQP reaches IPOPT's.
+            initial_trust_radius: 0.5,
             max_trust_radius: 2.0,
             min_trust_radius: 1e-10,
+            keep_violation: 0.9,
+            // One correction left the inside change alternating between a
+            // rejected full step and a halved trust region; five let the
+            // terminal offset's curvature be corrected.
+            max_corrections: 5,
         }
     }
 }

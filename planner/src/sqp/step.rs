@@ -47,6 +47,7 @@ impl Sqp {
         &mut self,
         info: &mut SqpInfo,
         mut lowered_from: Option<f64>,
+        violation: f64,
     ) -> Result<f64, QpError> {
         let nc = self.layout.controls;
         let mut raised_from: Option<(f64, f64)> = None;
@@ -90,9 +91,15 @@ impl Sqp {
                 .iter()
                 .any(|d| d.abs() >= 0.99 * self.trust_radius);
             // A step held by the trust region may not reach feasibility:
-            // that is no reason for a larger penalty.
+            // that is no reason for a larger penalty, unless the QP keeps
+            // nearly all of the violation. Then the penalty is what holds it
+            // back: at the envelope's edge (outside, 35 m/s, 42.5 m) the SQP
+            // sat at penalty 100 with the elastic variable at the violation
+            // until it called a feasible problem infeasible.
+            let held_by_trust_region =
+                on_trust_boundary && elastic <= self.settings.keep_violation * violation;
             if elastic <= self.settings.feasibility_tolerance
-                || on_trust_boundary
+                || held_by_trust_region
                 || reverted
                 || self.penalty >= self.settings.max_penalty
             {
@@ -197,8 +204,11 @@ impl Sqp {
 
     /// Re-solves the QP with each relaxed row's value taken at the rejected
     /// full step `(self.trial, self.trial_g)`, less its linear change there,
-    /// and tries the corrected step. On success the trial point is the
-    /// corrected one; otherwise the step and rows are restored.
+    /// and tries the corrected step; again from each corrected step that
+    /// fails, up to `max_corrections` (a correction changes the step, and a
+    /// strongly curved row, the terminal offset, then needs another). On
+    /// success the trial point is the corrected one; otherwise the step and
+    /// rows are restored.
     pub(super) fn second_order_correction(
         &mut self,
         data: &ProblemData,
@@ -210,19 +220,35 @@ impl Sqp {
         let nc = self.layout.controls;
         let n = nc + 2;
         self.saved_step.copy_from_slice(&self.step);
-        let full_s = s + self.step[nc];
-        for (i, row) in self.rows.relaxed.iter().enumerate() {
-            let a = &self.rows.a[i * n..(i + 1) * n];
-            let linear: f64 = a[..=nc].iter().zip(&self.step).map(|(a, d)| a * d).sum();
-            self.rows.b[i] = row.value(&self.trial_g, full_s) - linear;
+        let mut result = None;
+        let mut last_merit = f64::INFINITY;
+        for _ in 0..self.settings.max_corrections {
+            // The step and trial point of the last try, the full step's first.
+            let trial_s = s + self.step[nc];
+            for (i, row) in self.rows.relaxed.iter().enumerate() {
+                let a = &self.rows.a[i * n..(i + 1) * n];
+                let linear: f64 = a[..=nc].iter().zip(&self.step).map(|(a, d)| a * d).sum();
+                self.rows.b[i] = row.value(&self.trial_g, trial_s) - linear;
+            }
+            let Some(tried) = self
+                .solve_qp()
+                .ok()
+                .and_then(|()| self.try_step(data, u, peak_bounds))
+            else {
+                break;
+            };
+            let merit = tried.0 + self.penalty * tried.1;
+            if merit <= merit_to_beat {
+                result = Some(tried);
+                break;
+            }
+            // Corrections that stop improving will not reach the bar (far
+            // from feasibility, where the rows' curvature is not the issue).
+            if merit >= last_merit {
+                break;
+            }
+            last_merit = merit;
         }
-        let result = self
-            .solve_qp()
-            .ok()
-            .and_then(|()| self.try_step(data, u, peak_bounds))
-            .filter(|&(trial_s, trial_violation)| {
-                trial_s + self.penalty * trial_violation <= merit_to_beat
-            });
         if result.is_none() {
             self.step.copy_from_slice(&self.saved_step);
             for (i, row) in self.rows.relaxed.iter().enumerate() {
