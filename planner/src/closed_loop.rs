@@ -91,6 +91,9 @@ pub struct CycleRecord {
     pub rates: SteeringRates,
     pub brake_request: bool,
     pub status: String,
+    /// Solver iterations this cycle, and whether its full solve started warm.
+    pub iterations: usize,
+    pub warm_started: bool,
     /// Why the cycle has no verified plan of its own.
     pub failure: Option<String>,
     /// The estimator's belief the cycle planned with.
@@ -170,6 +173,8 @@ pub fn run(
             rates: decision.rates,
             brake_request: decision.brake_request,
             status: decision.status,
+            iterations: decision.iterations,
+            warm_started: decision.warm_started,
             failure: decision.failure,
             model: controller.estimator().estimate(),
         });

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use cis_core::actuator::LagStep;
 use cis_core::rk4;
-use cis_core::state::{StateVector, SteeringRates};
+use cis_core::state::{StateVector, SteeringRates, X, Y};
 use cis_core::wire::CommandKind;
 use cis_core::{DrivableTube, TubeError};
 
@@ -40,7 +40,10 @@ pub struct CycleDecision {
     pub source_plan_cycle: Option<u64>,
     /// IPOPT status or the reason no solve ran.
     pub status: String,
+    /// Solver iterations this cycle (the full problem's, plus a recovery's).
     pub iterations: usize,
+    /// Whether the cycle's solve of the full problem started warm.
+    pub warm_started: bool,
     pub build_s: f64,
     pub solve_s: f64,
     pub verify_s: f64,
@@ -59,6 +62,7 @@ impl CycleDecision {
             source_plan_cycle: None,
             status: status.into(),
             iterations: 0,
+            warm_started: false,
             build_s: 0.0,
             solve_s: 0.0,
             verify_s: 0.0,
@@ -288,6 +292,7 @@ impl MpcController {
             source_plan_cycle: None,
             status: "not_started".into(),
             iterations: 0,
+            warm_started: false,
             build_s: 0.0,
             solve_s: 0.0,
             verify_s: 0.0,
@@ -305,7 +310,29 @@ impl MpcController {
         }
         self.planner
             .set_actuator_rates(self.estimator.actuator_rates_at(cycle));
+        // Right after a recovery the full problem seldom holds from here,
+        // and finding that out costs a whole solve before the recovery's:
+        // solve the recovery problem first. With the car back inside the
+        // tube it is the full problem, so a verified answer is a plan.
+        if previous(&self.last_recovery, cycle).is_some()
+            && previous(&self.last_verified, cycle).is_none()
+        {
+            decision.failure = Some("recovering since the cycle before".into());
+            if self.recover(&mut decision, cycle, state, tube, started) {
+                self.estimator.record_command(cycle, decision.rates);
+                return decision;
+            }
+            // The full problem gets what is left of the cycle's budget.
+            let left = self.deadline.map(|d| d.saturating_sub(started.elapsed()));
+            self.planner.set_max_solve_time(left);
+        }
         let result = self.solve_strict(cycle, state, tube);
+        self.planner.set_max_solve_time(self.deadline);
+        decision.warm_started = match &result {
+            Ok(plan) => plan.info.warm_started,
+            Err(PlanError::Infeasible { rejected, .. }) => rejected.info.warm_started,
+            Err(_) => false,
+        };
         self.last_iterate = None;
         match result {
             Ok(plan) => self.command_plan(&mut decision, plan, cycle),
@@ -366,6 +393,7 @@ impl MpcController {
         started: Instant,
     ) {
         decision.failure = Some(error.to_string());
+        let mut least_violation = None;
         // Recover where no plan holds every constraint from here: the car
         // outside the tube, a problem the solver calls infeasible, or a
         // converged point the verifier rejects. A solver that failed or
@@ -394,12 +422,26 @@ impl MpcController {
             decision.verify_s = rejected.info.verify_s;
             if status == SolveStatus::DeadlineExceeded {
                 self.last_iterate = Some((*rejected, cycle));
+            } else if status == SolveStatus::InfeasibleProblemDetected {
+                least_violation = Some(*rejected);
             }
         } else {
             decision.status = "invalid_input".into();
         }
-        if recoverable && self.recover(decision, cycle, state, tube, started) {
-            return;
+        if recoverable {
+            // With the car inside the tube the recovery problem is this
+            // one: an infeasible solve's last iterate is already its least
+            // violation, and a second solve would only repeat it.
+            if let Some(plan) = least_violation
+                .filter(|_| tube.distance_outside([state[X], state[Y]]) <= 0.0)
+                .filter(recovery_usable)
+            {
+                self.command_recovery(decision, plan, cycle);
+                return;
+            }
+            if self.recover(decision, cycle, state, tube, started) {
+                return;
+            }
         }
         match self.shifted_rates(cycle) {
             Some((rates, from)) => {
@@ -416,6 +458,24 @@ impl MpcController {
                 decision.brake_request = true;
             }
         }
+    }
+
+    /// Commands `plan`, a least-violation plan the verifier rejects, as a
+    /// flagged recovery with a brake request.
+    fn command_recovery(&mut self, decision: &mut CycleDecision, plan: Plan, cycle: u64) {
+        decision.kind = CommandKind::Recovery;
+        decision.rates = plan.controls[0];
+        decision.brake_request = true;
+        decision.source_plan_cycle = Some(cycle);
+        if let Some(v) = plan.verdict.largest_violation() {
+            decision.failure = Some(format!(
+                "{}; recovery plan: {v}",
+                decision.failure.take().unwrap_or_default()
+            ));
+        }
+        // The car leaves the verified plan's path: never shift it later.
+        self.last_verified = None;
+        self.last_recovery = Some((plan, cycle));
     }
 
     /// The soft-constrained recovery solve within what is left of the
@@ -451,23 +511,11 @@ impl MpcController {
             Err(PlanError::Infeasible {
                 status, rejected, ..
             }) if status != SolveStatus::DeadlineExceeded && recovery_usable(&rejected) => {
-                decision.kind = CommandKind::Recovery;
-                decision.rates = rejected.controls[0];
-                decision.brake_request = true;
                 decision.status = status.to_string();
                 decision.iterations += rejected.info.iterations;
                 decision.solve_s += rejected.info.solve_time_s;
                 decision.verify_s += rejected.info.verify_s;
-                decision.source_plan_cycle = Some(cycle);
-                if let Some(v) = rejected.verdict.largest_violation() {
-                    decision.failure = Some(format!(
-                        "{}; recovery plan: {v}",
-                        decision.failure.take().unwrap_or_default()
-                    ));
-                }
-                // The car leaves the verified plan's path: never shift it later.
-                self.last_verified = None;
-                self.last_recovery = Some((*rejected, cycle));
+                self.command_recovery(decision, *rejected, cycle);
                 true
             }
             Err(error) => {

@@ -163,3 +163,51 @@ fn a_car_outside_the_tube_gets_a_recovery_command() {
     );
     assert!(decision.rates.iter().all(|r| r.is_finite()));
 }
+
+/// A planner whose model has too little grip for any lane change: the full
+/// problem is infeasible with the car inside the tube.
+fn low_grip_controller() -> (MpcController, Planner, Scenario) {
+    let scenario = scenario();
+    let mut options = PlannerOptions {
+        robust: RobustOptions::CLOSED_LOOP,
+        ..PlannerOptions::default()
+    };
+    for tire in [
+        &mut options.params.front_tire,
+        &mut options.params.rear_tire,
+    ] {
+        tire.friction_mu = 0.3;
+    }
+    let controller = MpcController::new(Planner::new(options.clone()).unwrap());
+    (controller, Planner::new(options).unwrap(), scenario)
+}
+
+#[test]
+fn an_infeasible_problem_with_the_car_inside_recovers_from_the_same_solve() {
+    let (mut controller, mut planner, scenario) = low_grip_controller();
+    let state = scenario.initial_state;
+    assert!(scenario.tube.distance_outside([state[X], state[Y]]) <= 0.0);
+    let strict_iterations = match planner.solve(&state, &scenario.tube, None) {
+        Err(cis_planner::PlanError::Infeasible { iterations, .. }) => iterations,
+        other => panic!("the full problem should be infeasible: {other:?}"),
+    };
+    let decision = controller.cycle(0, &state, &scenario.tube, true);
+    assert_eq!(
+        decision.kind,
+        CommandKind::Recovery,
+        "{:?}",
+        decision.failure
+    );
+    assert!(decision.brake_request);
+    // Its least violation is the recovery: no second solve was run.
+    assert_eq!(decision.iterations, strict_iterations);
+
+    // The cycle after a recovery solves the recovery problem first.
+    let decision = controller.cycle(1, &state, &scenario.tube, true);
+    assert_eq!(decision.kind, CommandKind::Recovery);
+    let why = decision.failure.unwrap_or_default();
+    assert!(
+        why.starts_with("recovering since the cycle before"),
+        "{why}"
+    );
+}

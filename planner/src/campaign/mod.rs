@@ -24,6 +24,28 @@ pub struct RunSeeds {
     pub jitter: u64,
 }
 
+/// Per-cycle solver iterations of one run (cycles that solved only).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SolverIterations {
+    pub warm: Vec<u32>,
+    pub cold: Vec<u32>,
+}
+
+impl SolverIterations {
+    pub fn of(cycles: &[crate::closed_loop::CycleRecord]) -> Self {
+        let mut out = Self::default();
+        for c in cycles.iter().filter(|c| c.iterations > 0) {
+            let n = u32::try_from(c.iterations).unwrap_or(u32::MAX);
+            if c.warm_started {
+                out.warm.push(n);
+            } else {
+                out.cold.push(n);
+            }
+        }
+        out
+    }
+}
+
 /// One line of `runs.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -36,6 +58,10 @@ pub struct RunRecord {
     pub metrics: RunMetrics,
     /// What the planner's estimator believed at the run's end.
     pub final_estimate: ModelEstimate,
+    /// Solver iterations of each cycle that solved, by how its full solve
+    /// started: the solve effort, deterministic where wall time is not.
+    #[serde(default)]
+    pub iterations: SolverIterations,
     /// The command that replays this run alone.
     pub replay: String,
 }

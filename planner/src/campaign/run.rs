@@ -207,6 +207,7 @@ impl CampaignSetup {
             peak_slip_deg: metrics.peak_slip_deg(),
             metrics,
             final_estimate: controller.estimator().estimate(),
+            iterations: super::SolverIterations::of(&trace.cycles),
             replay: self.replay_command(index, replay_out),
         };
         Ok(RunOutcome {

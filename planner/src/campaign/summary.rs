@@ -62,6 +62,8 @@ impl std::fmt::Display for Rate {
 /// Percentiles of one figure over the runs (nearest rank).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Percentiles {
+    /// How many values the percentiles are over.
+    pub count: usize,
     pub p50: f64,
     pub p90: f64,
     pub p99: f64,
@@ -73,6 +75,7 @@ impl Percentiles {
         let v = cis_core::stats::sorted(values.collect());
         let at = |q: f64| cis_core::stats::nearest_rank(&v, q).unwrap_or(f64::NAN);
         Self {
+            count: v.len(),
             p50: at(0.5),
             p90: at(0.9),
             p99: at(0.99),
@@ -109,6 +112,9 @@ pub struct Summary {
     pub commands_fallback: u64,
     pub commands_recovery: u64,
     pub brake_requests: u64,
+    /// Solver iterations per cycle, pooled over the runs, by warm or cold start.
+    pub warm_iterations: Percentiles,
+    pub cold_iterations: Percentiles,
     /// Indices of the worst runs, worst first (see [`severity_order`]).
     pub worst: Vec<u64>,
     pub by_mu: Vec<Bin>,
@@ -210,6 +216,16 @@ impl Summary {
             commands_fallback: total(&|r| r.metrics.commands.fallback),
             commands_recovery: total(&|r| r.metrics.commands.recovery),
             brake_requests: total(&|r| r.metrics.commands.brake_requests),
+            warm_iterations: Percentiles::of(
+                records
+                    .iter()
+                    .flat_map(|r| r.iterations.warm.iter().map(|&n| f64::from(n))),
+            ),
+            cold_iterations: Percentiles::of(
+                records
+                    .iter()
+                    .flat_map(|r| r.iterations.cold.iter().map(|&n| f64::from(n))),
+            ),
             worst: sorted.iter().take(5).map(|r| r.index).collect(),
             by_mu: binned(records, mu_range, MU_BINS, |r| r.plant.friction_mu),
             by_lag_ms: binned(
@@ -243,6 +259,16 @@ impl Summary {
             "\n| figure | p50 | p90 | p99 | max |\n|---|---|---|---|---|\n| peak slip, deg | {:.3} | {:.3} | {:.3} | {:.3} |\n| worst CG distance outside the tube, m | {:.4} | {:.4} | {:.4} | {:.4} |",
             s.p50, s.p90, s.p99, s.max, c.p50, c.p90, c.p99, c.max
         );
+        for (name, p) in [
+            ("solver iterations, warm cycles", &self.warm_iterations),
+            ("solver iterations, cold cycles", &self.cold_iterations),
+        ] {
+            let _ = writeln!(
+                out,
+                "| {name} ({}) | {:.0} | {:.0} | {:.0} | {:.0} |",
+                p.count, p.p50, p.p90, p.p99, p.max
+            );
+        }
         let _ = writeln!(
             out,
             "\nSmallest body clearance: road edges {:.3} m, obstacle {:.3} m (negative = overlap).\nCommands: {} plan, {} shifted, {} fallback, {} recovery; {} brake requests.",

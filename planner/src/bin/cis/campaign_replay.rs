@@ -45,6 +45,8 @@ pub fn replay(
                 "cycle": c.cycle,
                 "kind": format!("{:?}", c.kind).to_lowercase(),
                 "status": c.status,
+                "iterations": c.iterations,
+                "warm_started": c.warm_started,
                 "failure": c.failure,
                 "brake_request": c.brake_request,
                 "rates_rad_s": c.rates,
