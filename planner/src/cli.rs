@@ -1,8 +1,9 @@
 //! Command-line argument groups shared by the binaries that plan (`cis`
 //! and the `planner` process), so each option is defined once.
 
+use crate::closed_loop::DEFAULT_ITERATION_BUDGET;
 use crate::estimate::EstimatorOptions;
-use crate::options::RobustOptions;
+use crate::options::{IterationBudget, RobustOptions};
 
 /// On or off.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -44,6 +45,17 @@ pub struct RobustArgs {
     /// the estimate converges, in [0, 3] (0 = the estimate itself).
     #[arg(long, value_name = "K", default_value_t = EstimatorOptions::ON.friction_lead)]
     pub grip_lead: f64,
+    /// SQP iterations a warm-started cycle's solve may take, in [1, 500];
+    /// 0 = no bound for either start (a solve that does not finish then
+    /// gets IPOPT behind it). At the bound the iterate is verified: a plan
+    /// if it holds every constraint, else the cycle's least violation (a
+    /// recovery). A bound on effort, the same in lockstep and real time.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_ITERATION_BUDGET.warm)]
+    pub warm_iterations: usize,
+    /// SQP iterations a cold-started cycle's solve may take (the
+    /// manoeuvre's first, or after a recovery), in [1, 500].
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_ITERATION_BUDGET.cold)]
+    pub cold_iterations: usize,
 }
 
 impl RobustArgs {
@@ -76,7 +88,33 @@ impl RobustArgs {
         if self.grip_lead != EstimatorOptions::ON.friction_lead {
             flags.push_str(&format!(" --grip-lead {}", self.grip_lead));
         }
+        if self.warm_iterations != DEFAULT_ITERATION_BUDGET.warm {
+            flags.push_str(&format!(" --warm-iterations {}", self.warm_iterations));
+        }
+        if self.cold_iterations != DEFAULT_ITERATION_BUDGET.cold {
+            flags.push_str(&format!(" --cold-iterations {}", self.cold_iterations));
+        }
         flags
+    }
+
+    /// The iteration budget these arguments give (`None`: unbounded), or an
+    /// error naming the flag.
+    pub fn iteration_budget(&self) -> Result<Option<IterationBudget>, String> {
+        if self.warm_iterations == 0 {
+            return Ok(None);
+        }
+        for (flag, n) in [
+            ("--warm-iterations", self.warm_iterations),
+            ("--cold-iterations", self.cold_iterations),
+        ] {
+            if !(1..=500).contains(&n) {
+                return Err(format!("{flag} must be in [1, 500], got {n}"));
+            }
+        }
+        Ok(Some(IterationBudget {
+            warm: self.warm_iterations,
+            cold: self.cold_iterations,
+        }))
     }
 
     /// The options these arguments give, or an error naming the flag.
@@ -151,6 +189,36 @@ mod tests {
             .options()
             .unwrap_err();
         assert!(error.contains("--model-actuator-lag"), "{error}");
+    }
+
+    #[test]
+    fn the_iteration_budget_is_checked_and_zero_turns_it_off() {
+        assert_eq!(
+            parse(&[]).iteration_budget().unwrap(),
+            Some(DEFAULT_ITERATION_BUDGET)
+        );
+        assert_eq!(
+            parse(&["--warm-iterations", "0"])
+                .iteration_budget()
+                .unwrap(),
+            None
+        );
+        let error = parse(&["--cold-iterations", "0"])
+            .iteration_budget()
+            .unwrap_err();
+        assert!(
+            error.contains("--cold-iterations") && error.contains('0'),
+            "{error}"
+        );
+        let error = parse(&["--warm-iterations", "501"])
+            .iteration_budget()
+            .unwrap_err();
+        assert!(
+            error.contains("--warm-iterations") && error.contains("501"),
+            "{error}"
+        );
+        let flags = parse(&["--warm-iterations", "9"]).replay_flags();
+        assert_eq!(flags, " --warm-iterations 9");
     }
 
     #[test]

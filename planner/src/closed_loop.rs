@@ -22,6 +22,7 @@ use cis_core::DrivableTube;
 use crate::campaign::metrics::CommandCounts;
 use crate::estimate::ModelEstimate;
 use crate::mpc::MpcController;
+use crate::options::IterationBudget;
 use crate::{Plan, PlanError, Planner, PlannerOptions, RobustOptions, SolverKind};
 
 /// The options of the `planner` process that shape its commands.
@@ -33,7 +34,13 @@ pub struct ControllerConfig {
     pub deadline: Option<Duration>,
     /// Back-off, actuator model and estimation (the process's `--robust`).
     pub robust: RobustOptions,
+    /// SQP iterations per solve (`PlannerOptions::iteration_budget`).
+    pub iteration_budget: Option<IterationBudget>,
 }
+
+/// The SQP iterations a cycle's solve may take (`--warm-iterations`,
+/// `--cold-iterations`), chosen on the D1 campaign (README, Real time).
+pub const DEFAULT_ITERATION_BUDGET: IterationBudget = IterationBudget { warm: 15, cold: 40 };
 
 impl Default for ControllerConfig {
     fn default() -> Self {
@@ -42,6 +49,7 @@ impl Default for ControllerConfig {
             solver: SolverKind::Sqp,
             deadline: None,
             robust: RobustOptions::CLOSED_LOOP,
+            iteration_budget: Some(DEFAULT_ITERATION_BUDGET),
         }
     }
 }
@@ -55,6 +63,7 @@ impl ControllerConfig {
             solver: self.solver,
             max_solve_time: self.deadline,
             robust: self.robust,
+            iteration_budget: self.iteration_budget,
             ..PlannerOptions::default()
         };
         Ok(MpcController::new(Planner::new(options)?))

@@ -30,7 +30,8 @@ pub mod sqp;
 pub use error::PlanError;
 pub use ipopt::SolveStatus;
 pub use options::{
-    ConstraintForm, ObjectiveForm, PlannerOptions, RobustOptions, SolverKind, SEED_RHO,
+    ConstraintForm, IterationBudget, ObjectiveForm, PlannerOptions, RobustOptions, SolverKind,
+    SEED_RHO,
 };
 pub use plan::{Plan, SolveInfo, SolvedBy};
 pub use planner::{solve, Planner};

@@ -402,6 +402,7 @@ impl MpcController {
             PlanError::Infeasible { status, .. } => matches!(
                 status,
                 SolveStatus::InfeasibleProblemDetected
+                    | SolveStatus::MaximumIterationsExceeded
                     | SolveStatus::Succeeded
                     | SolveStatus::SolvedToAcceptableLevel
             ),
@@ -422,7 +423,12 @@ impl MpcController {
             decision.verify_s = rejected.info.verify_s;
             if status == SolveStatus::DeadlineExceeded {
                 self.last_iterate = Some((*rejected, cycle));
-            } else if status == SolveStatus::InfeasibleProblemDetected {
+            } else if matches!(
+                status,
+                SolveStatus::InfeasibleProblemDetected | SolveStatus::MaximumIterationsExceeded
+            ) {
+                // Where the violation was still falling (the iteration
+                // budget), the iterate is as far as the cycle can take it.
                 least_violation = Some(*rejected);
             }
         } else {

@@ -129,6 +129,11 @@ pub struct PlannerOptions {
     /// Bound on one solve's wall time; IPOPT stops at the first iteration past it.
     pub max_solve_time: Option<Duration>,
     pub max_iterations: usize,
+    /// A real-time loop's bound on the SQP's iterations per solve: a solve
+    /// that reaches it ends with its iterate as it is, verified like any
+    /// other, and no IPOPT solve behind it. Unlike the wall-time bound, it
+    /// bounds a cycle's effort the same in lockstep and in real time.
+    pub iteration_budget: Option<IterationBudget>,
     /// IPOPT's convergence tolerance (`tol`).
     pub tolerance: f64,
     /// IPOPT's bound on the unscaled constraint violation (`constr_viol_tol`).
@@ -144,6 +149,25 @@ pub struct PlannerOptions {
     pub print_level: i32,
     /// Further IPOPT options, applied last (for experiments and tuning).
     pub ipopt_options: Vec<(String, IpoptOption)>,
+}
+
+/// SQP iterations per solve in a real-time loop, by how the solve starts:
+/// a warm solve follows a verified plan and needs few; a cold one (the
+/// manoeuvre's first, or after a recovery) may need several times more.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct IterationBudget {
+    pub warm: usize,
+    pub cold: usize,
+}
+
+impl IterationBudget {
+    pub fn for_start(&self, warm: bool) -> usize {
+        if warm {
+            self.warm
+        } else {
+            self.cold
+        }
+    }
 }
 
 /// A raw IPOPT option value.
@@ -167,6 +191,7 @@ impl Default for PlannerOptions {
             slip_constraints: ConstraintForm::PerPoint,
             max_solve_time: None,
             max_iterations: 500,
+            iteration_budget: None,
             tolerance: 1e-8,
             constraint_tolerance: 1e-7,
             verifier: VerifierTolerances::default(),

@@ -363,20 +363,26 @@ impl Planner {
         .entered();
         // The SQP first, if it is the backend; IPOPT for its backend and
         // behind an SQP solve that did not finish (cold, from the same start).
+        let iteration_limit = self.iteration_limit(warm);
         let attempt = match &mut self.backend {
-            Backend::Sqp { sqp, .. } => Some(sqp_solve(
-                sqp,
-                &self.options,
-                &self.layout,
-                &data,
-                &self.start,
-                warm,
-                deadline,
-            )),
+            Backend::Sqp { sqp, .. } => Some({
+                sqp.settings.max_iterations = iteration_limit;
+                sqp_solve(
+                    sqp,
+                    &self.options,
+                    &self.layout,
+                    &data,
+                    &self.start,
+                    warm,
+                    deadline,
+                )
+            }),
             Backend::Ipopt { .. } => None,
         };
         let (solution, solved_by) = match attempt {
-            Some(sqp) if !sqp_unfinished(sqp.status) => (sqp, SolvedBy::Sqp),
+            Some(sqp) if !sqp_unfinished(sqp.status) || self.stopped_by_budget(&sqp, warm) => {
+                (sqp, SolvedBy::Sqp)
+            }
             attempt => {
                 let (solver, multipliers) = match &mut self.backend {
                     Backend::Ipopt {
@@ -470,6 +476,22 @@ impl Planner {
                 rejected: Box::new(plan),
             })
         }
+    }
+
+    /// Whether the SQP ended at the iteration budget (its iterate is the
+    /// answer: a budget exists to keep IPOPT's longer solve out of the cycle).
+    fn stopped_by_budget(&self, sqp: &Solution, warm: bool) -> bool {
+        sqp.status == SolveStatus::MaximumIterationsExceeded
+            && self.iteration_limit(warm) < self.options.max_iterations
+    }
+
+    /// The SQP's iteration limit for a solve that starts warm or cold.
+    fn iteration_limit(&self, warm: bool) -> usize {
+        self.options
+            .iteration_budget
+            .map_or(self.options.max_iterations, |b| {
+                b.for_start(warm).min(self.options.max_iterations)
+            })
     }
 
     /// The previous plan's point and multipliers shifted by one control

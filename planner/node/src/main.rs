@@ -94,6 +94,7 @@ fn run(args: &Args) -> Result<(), String> {
     };
     // Every option is checked before the audit file is touched.
     let robust = args.robust.options()?;
+    let iteration_budget = args.robust.iteration_budget()?;
     if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
@@ -130,6 +131,7 @@ fn run(args: &Args) -> Result<(), String> {
         solver: args.solver,
         deadline,
         robust,
+        iteration_budget,
     }
     .build()
     .map_err(|e| e.to_string())?;

@@ -90,6 +90,7 @@ fn controller_config(args: &CampaignArgs) -> Result<ControllerConfig, String> {
         solver: args.solver,
         deadline,
         robust: args.robust.options()?,
+        iteration_budget: args.robust.iteration_budget()?,
     })
 }
 
