@@ -8,6 +8,12 @@
 #   bash deploy/realtime-campaign.sh [RUNS] [DISTRIBUTION] [OUT_DIR]
 #
 # Defaults: 30 runs of deploy/campaign/d1.toml, seed 1, into out/realtime-d1.
+#
+# Environment:
+#   CIS_LOAD=N   N busy loops at normal priority beside the stack (the load
+#                of issue 13's measurement; default 0)
+#   CIS_RT=1     the real-time mode: SCHED_FIFO, memory locked, the planner
+#                alone on CPU 1, the sim and perception-stub on CPU 0
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-30}
@@ -18,14 +24,34 @@ cargo build --release --quiet -p perception-stub -p planner-node -p vehicle-sim 
 bin=target/release
 mkdir -p "$out"
 
+load=${CIS_LOAD:-0}
+planner_rt=() sim_rt=() perception_rt=()
+if [[ "${CIS_RT:-0}" == 1 ]]; then
+  last_cpu=$(($(nproc) - 1))
+  planner_rt=(--rt-priority 80 --lock-memory --cpus "$last_cpu")
+  sim_rt=(--rt-priority 90 --lock-memory --cpus 0)
+  perception_rt=(--rt-priority 70 --lock-memory --cpus 0)
+fi
+echo "realtime-campaign: $runs runs of $distribution, load $load busy loops, real-time mode ${CIS_RT:-0}"
+
+loaders=()
+stop_load() {
+  for pid in "${loaders[@]}"; do kill "$pid" 2>/dev/null || true; done
+  loaders=()
+}
+for ((i = 0; i < load; i++)); do
+  bash -c 'while :; do :; done' &
+  loaders+=($!)
+done
+
 pids=()
 stop_all() {
   for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
   pids=()
 }
-trap 'echo "realtime-campaign: interrupted"; stop_all; exit 130' INT TERM
-trap 'stop_all' EXIT
+trap 'echo "realtime-campaign: interrupted"; stop_all; stop_load; exit 130' INT TERM
+trap 'stop_all; stop_load' EXIT
 
 for ((run = 0; run < runs; run++)); do
   dir="$out/run-$run"
@@ -41,17 +67,18 @@ print(r["seeds"]["sensor"], r["seeds"]["jitter"], r["plant"]["tube_jitter_m"])
   read -r sensor_seed jitter_seed tube_jitter_m <<< "$seeds"
   export CIS_IPC_NAMESPACE="cis-rt-$$-$run"
   "$bin/perception-stub" --edge-jitter "$tube_jitter_m" --jitter-seed "$jitter_seed" \
-    2> "$dir/perception.log" &
+    "${perception_rt[@]}" 2> "$dir/perception.log" &
   pids+=($!)
-  "$bin/planner" --audit "$dir/audit.jsonl" 2> "$dir/planner.log" &
+  "$bin/planner" --audit "$dir/audit.jsonl" "${planner_rt[@]}" 2> "$dir/planner.log" &
   pids+=($!)
   set +e
   "$bin/vehicle-sim" --wait-for planner,perception-stub --run 3 --plant "$dir/plant.toml" \
-    --noise-seed "$sensor_seed" --out "$dir/trajectory.json" 2> "$dir/vehicle-sim.log"
+    --noise-seed "$sensor_seed" --out "$dir/trajectory.json" "${sim_rt[@]}" 2> "$dir/vehicle-sim.log"
   echo "$?" > "$dir/sim-exit"
   set -e
   stop_all
 done
+stop_load
 
 python3 - "$out" "$runs" <<'EOF'
 import json, math, os, sys

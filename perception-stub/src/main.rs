@@ -91,6 +91,9 @@ struct Args {
     /// restarted process starts a new sequence that subscribers accept).
     #[arg(long)]
     publisher_id: Option<u32>,
+    /// The real-time mode of the publishing loop.
+    #[command(flatten)]
+    realtime: cis_transport::realtime::RealtimeArgs,
 }
 
 fn main() -> ExitCode {
@@ -182,6 +185,7 @@ fn run(args: &Args) -> Result<(), String> {
         return Ok(());
     }
 
+    args.realtime.check().map_err(|e| e.to_string())?;
     let node = cis_transport::create_node("perception-stub").map_err(|e| e.to_string())?;
     let mut tubes: Sender<TubeMsg> = Sender::new(
         &node,
@@ -199,6 +203,7 @@ fn run(args: &Args) -> Result<(), String> {
     let _guard = waitset
         .attach_notification(states.listener())
         .map_err(|e| format!("waitset attach: {e:?}"))?;
+    args.realtime.apply().map_err(|e| e.to_string())?;
     tracing::info!(
         appears_s,
         edge_jitter_m = jitter.edge_sigma_m,

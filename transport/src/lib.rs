@@ -6,6 +6,7 @@
 //! WaitSet. Nothing here polls.
 
 pub mod clock;
+pub mod realtime;
 pub mod receiver;
 pub mod recovery;
 pub mod sender;

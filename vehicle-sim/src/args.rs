@@ -168,6 +168,9 @@ pub struct Args {
     /// restarted process starts a new sequence that subscribers accept).
     #[arg(long)]
     pub publisher_id: Option<u32>,
+    /// The real-time mode of the step loop.
+    #[command(flatten)]
+    pub realtime: cis_transport::realtime::RealtimeArgs,
 }
 
 const fn run_field(flag: &'static str, min: f64, max: f64, unit: &'static str) -> Field {

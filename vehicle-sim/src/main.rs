@@ -354,6 +354,7 @@ impl Sim {
 
 fn run(args: &Args) -> Result<ExitCode, String> {
     args.check().map_err(|e| e.to_string())?;
+    args.realtime.check().map_err(|e| e.to_string())?;
     let flags = args.plant_inputs().map_err(|e| e.to_string())?;
     let file = match &args.plant {
         Some(path) => vehicle_sim::plant_file::read_plant_file(path).map_err(|e| e.to_string())?,
@@ -436,6 +437,8 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let tick_guard = waitset
         .attach_interval(tick)
         .map_err(|e| format!("{e:?}"))?;
+    // Every resource exists: lock it in, and run the steps at real-time priority.
+    args.realtime.apply().map_err(|e| e.to_string())?;
     wait_for_roles(&sim.sender, &args.wait_for, args.subscriber_timeout)?;
     tracing::info!(
         lockstep = args.lockstep,

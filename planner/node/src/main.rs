@@ -56,6 +56,9 @@ pub struct Args {
     pub publisher_id: Option<u32>,
     #[command(flatten)]
     pub robust: RobustArgs,
+    /// The real-time mode of the cycle loop.
+    #[command(flatten)]
+    pub realtime: cis_transport::realtime::RealtimeArgs,
 }
 
 fn main() -> ExitCode {
@@ -95,6 +98,7 @@ fn run(args: &Args) -> Result<(), String> {
     // Every option is checked before the audit file is touched.
     let robust = args.robust.options()?;
     let iteration_budget = args.robust.iteration_budget()?;
+    args.realtime.check().map_err(|e| e.to_string())?;
     if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
@@ -153,6 +157,8 @@ fn run(args: &Args) -> Result<(), String> {
     let _tube_guard = waitset
         .attach_notification(tubes.listener())
         .map_err(|e| format!("{e:?}"))?;
+    // Every resource exists: lock it in, and run the cycles at real-time priority.
+    args.realtime.apply().map_err(|e| e.to_string())?;
     audit_file
         .set_len(0)
         .map_err(|e| format!("cannot empty {}: {e}", args.audit.display()))?;
