@@ -14,6 +14,7 @@
 #                of issue 13's measurement; default 0)
 #   CIS_RT=1     the real-time mode: SCHED_FIFO, memory locked, the planner
 #                alone on CPU 1, the sim and perception-stub on CPU 0
+#   CIS_SUMMARY_ONLY=1  run nothing: judge and summarise OUT_DIR's runs again
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-30}
@@ -24,6 +25,12 @@ cargo build --release --quiet -p perception-stub -p planner-node -p vehicle-sim 
 bin=target/release
 mkdir -p "$out"
 
+if [[ "${CIS_SUMMARY_ONLY:-0}" == 1 ]]; then
+  for ((run = 0; run < runs; run++)); do
+    dir="$out/run-$run"
+    "$bin/cis" judge "$dir/trajectory.json" > "$dir/judge.json" 2> "$dir/judge.log" || true
+  done
+else
 load=${CIS_LOAD:-0}
 planner_rt=() sim_rt=() perception_rt=()
 if [[ "${CIS_RT:-0}" == 1 ]]; then
@@ -75,10 +82,14 @@ print(r["seeds"]["sensor"], r["seeds"]["jitter"], r["plant"]["tube_jitter_m"])
   "$bin/vehicle-sim" --wait-for planner,perception-stub --run 3 --plant "$dir/plant.toml" \
     --noise-seed "$sensor_seed" --out "$dir/trajectory.json" "${sim_rt[@]}" 2> "$dir/vehicle-sim.log"
   echo "$?" > "$dir/sim-exit"
+  # The campaign's criteria (the sim's own verdict also counts the 8 deg slip limit).
+  "$bin/cis" judge "$dir/trajectory.json" > "$dir/judge.json" 2> "$dir/judge.log"
   set -e
   stop_all
 done
 stop_load
+
+fi
 
 python3 - "$out" "$runs" <<'EOF'
 import json, math, os, sys
@@ -93,7 +104,7 @@ def percentile(values, p):
     return ordered[max(0, math.ceil(p / 100 * len(ordered)) - 1)]
 
 warm, cold, cycle_ms = [], [], []
-misses = inside = cycles = 0
+misses = inside = cycles = all_limits = 0
 for run in range(runs):
     d = os.path.join(out, f"run-{run}")
     rows = [json.loads(l) for l in open(os.path.join(d, "audit.jsonl")) if l.strip()]
@@ -103,13 +114,23 @@ for run in range(runs):
     cold += [r["solve_ns"] / 1e6 for r in rows if r.get("warm_started") is False and "solve_ns" in r]
     cycle_ms += [r["cycle_ns"] / 1e6 for r in rows if "cycle_ns" in r]
     exit_code = open(os.path.join(d, "sim-exit")).read().strip()
-    verdict = "inside" if exit_code == "0" else f"NOT inside (exit {exit_code})"
+    try:
+        judged = json.load(open(os.path.join(d, "judge.json")))
+    except (OSError, ValueError):
+        judged = {"passed": False, "metrics": {}}
+    m = judged["metrics"]
+    verdict = ("passed" if judged["passed"] else "FAILED") + (
+        f" (CG outside {m.get('worst_cg_outside_m', float('nan')):+.3f} m, "
+        f"peak {judged.get('peak_slip_deg', float('nan')):.2f} deg, "
+        f"every path limit {'held' if exit_code == '0' else 'NOT held'})")
     misses += run_misses
-    inside += exit_code == "0"
+    inside += judged["passed"]
+    all_limits += exit_code == "0"
     cycles += len(rows)
     print(f"run {run}: {len(rows)} cycles, {run_misses} deadline misses, {verdict}, "
           f"warm solve p99 {percentile(run_warm, 99):.2f} ms")
-print(f"\n{runs} runs, {cycles} cycles: {misses} deadline misses, {inside}/{runs} inside")
+print(f"\n{runs} runs, {cycles} cycles: {misses} deadline misses; {inside}/{runs} pass the campaign's criteria "
+      f"(CG inside, body on the road and off the obstacle, no spin); {all_limits}/{runs} held every path limit (slip <= 8 deg too)")
 print(f"cycle  p50 {percentile(cycle_ms, 50):.2f}  p99 {percentile(cycle_ms, 99):.2f}  max {max(cycle_ms):.2f} ms")
 print(f"warm solve ({len(warm)})  p50 {percentile(warm, 50):.2f}  p99 {percentile(warm, 99):.2f}  max {max(warm):.2f} ms")
 if cold:

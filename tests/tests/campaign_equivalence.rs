@@ -75,5 +75,22 @@ fn processes_in_lockstep_drive_the_campaigns_trajectory() {
         let kind = format!("{:?}", cycle.kind).to_lowercase();
         assert_eq!(line["kind"], kind.as_str(), "cycle {}: {line}", cycle.cycle);
     }
+    // `cis judge` on the processes' trajectory gives the campaign's verdict.
+    let judged = std::process::Command::new(cis_tests::bin_dir().join("cis"))
+        .arg("judge")
+        .arg(run.processes.dir.join("trajectory.json"))
+        .output()
+        .expect("run cis judge");
+    let judged: serde_json::Value =
+        serde_json::from_slice(&judged.stdout).expect("cis judge prints JSON");
+    assert_eq!(judged["passed"], record.passed, "{judged}");
+    let worst_cg = judged["metrics"]["worst_cg_outside_m"].as_f64().unwrap();
+    assert!(
+        (worst_cg - record.metrics.worst_cg_outside_m).abs() <= 1e-9,
+        "cis judge {worst_cg}, campaign {}",
+        record.metrics.worst_cg_outside_m
+    );
+    let road = judged["metrics"]["body_road_clearance_m"].as_f64().unwrap();
+    assert!((road - record.metrics.body_road_clearance_m).abs() <= 1e-9);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -6,6 +6,7 @@ mod campaign_plot;
 mod campaign_replay;
 mod envelope_cmd;
 mod envelope_plot;
+mod judge_cmd;
 mod plan_cmd;
 mod plot;
 mod report;
@@ -31,6 +32,8 @@ enum Command {
     Envelope(envelope_cmd::EnvelopeArgs),
     /// Summarise a planner audit file: p50/p90/p99/max per stage and per hop, deadline misses.
     Audit(AuditArgs),
+    /// Judge a vehicle-sim trajectory by the campaign's criteria (JSON; exit 1 if it fails).
+    Judge(judge_cmd::JudgeArgs),
 }
 
 #[derive(clap::Args)]
@@ -82,5 +85,6 @@ fn main() -> ExitCode {
         Command::Audit(args) => audit(&args),
         Command::Campaign(args) => campaign_cmd::run(&args),
         Command::Envelope(args) => envelope_cmd::run(&args),
+        Command::Judge(args) => judge_cmd::run(&args),
     }
 }
