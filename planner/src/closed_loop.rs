@@ -36,6 +36,21 @@ pub struct ControllerConfig {
     pub robust: RobustOptions,
     /// SQP iterations per solve (`PlannerOptions::iteration_budget`).
     pub iteration_budget: Option<IterationBudget>,
+    /// When a cycle's command takes effect (the process's `--lockstep`).
+    pub timing: LoopTiming,
+}
+
+/// When the command computed from cycle k's state takes effect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LoopTiming {
+    /// At once: the sim waits for it (`planner --lockstep`).
+    #[default]
+    Lockstep,
+    /// At cycle k+1's start, as in real time: the planner plans cycle k+1
+    /// from its prediction of where the command under way takes the car,
+    /// and the car runs that command through cycle k (the planner process's
+    /// real-time path, without wall-clock effects).
+    RealTime,
 }
 
 /// The SQP iterations a cycle's solve may take (`--warm-iterations`,
@@ -50,6 +65,7 @@ impl Default for ControllerConfig {
             deadline: None,
             robust: RobustOptions::CLOSED_LOOP,
             iteration_budget: Some(DEFAULT_ITERATION_BUDGET),
+            timing: LoopTiming::Lockstep,
         }
     }
 }
@@ -149,7 +165,7 @@ pub struct LoopParts<'a> {
 /// solve bounded by `deadline` (as the planner process sets it per cycle).
 pub fn run(
     controller: &mut MpcController,
-    deadline: Option<Duration>,
+    (deadline, timing): (Option<Duration>, LoopTiming),
     parts: LoopParts<'_>,
     duration_s: f64,
 ) -> LoopTrace {
@@ -163,6 +179,8 @@ pub fn run(
     let mut step = 0u64;
     trace.true_states.push(*car.state());
     let mut measured = sensor(step, &car.sensed_state());
+    // Real time: the command the car runs this cycle (decided the cycle before).
+    let mut executing: SteeringRates = [0.0, 0.0];
     while step < run_steps {
         let cycle = step / STEPS_PER_CYCLE;
         let sim_time_s = (step * 10_000_000) as f64 * 1e-9;
@@ -170,8 +188,19 @@ pub fn run(
         controller.set_deadline(deadline);
         // As the planner process: every measured state feeds the estimator.
         let planning_state = controller.observe(cycle, &measured);
-        let decision = controller.cycle(cycle, &planning_state, &seen.tube, seen.obstacle_present);
-        car.command(decision.rates);
+        let (plan_cycle, plan_from) = match timing {
+            LoopTiming::Lockstep => (cycle, planning_state),
+            LoopTiming::RealTime => (
+                cycle + 1,
+                controller.predict_next_interval(cycle, &planning_state, &executing),
+            ),
+        };
+        let decision = controller.cycle(plan_cycle, &plan_from, &seen.tube, seen.obstacle_present);
+        let applied = match timing {
+            LoopTiming::Lockstep => decision.rates,
+            LoopTiming::RealTime => std::mem::replace(&mut executing, decision.rates),
+        };
+        car.command(applied);
         if trace.first_plan.is_none() {
             trace.first_plan.clone_from(&decision.plan);
         }
@@ -179,7 +208,7 @@ pub fn run(
             cycle,
             measured,
             kind: decision.kind,
-            rates: decision.rates,
+            rates: applied,
             brake_request: decision.brake_request,
             status: decision.status,
             iterations: decision.iterations,

@@ -134,3 +134,40 @@ fn a_bad_distribution_is_refused_naming_its_line_and_field() {
     assert!(!out.join("never").exists());
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `--timing real-time`: each cycle's command takes effect a cycle later,
+/// planned from the predicted state, as in the planner process in real
+/// time; the replay's applied rates show the one-cycle delay.
+#[test]
+fn real_time_timing_applies_each_command_a_cycle_later() {
+    let nominal = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/campaign/nominal.toml");
+    let replay = |timing: &str, name: &str| -> serde_json::Value {
+        let out = out_dir(name);
+        let output = Command::new(env!("CARGO_BIN_EXE_cis"))
+            .args(["campaign", "--only-run", "0", "--timing", timing])
+            .arg("--plant-distribution")
+            .arg(&nominal)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(output.status.code(), Some(0), "{output:?}");
+        let text = std::fs::read_to_string(out.join("run-0.json")).unwrap();
+        serde_json::from_str(&text).unwrap()
+    };
+    let lockstep = replay("lockstep", "timing-lockstep");
+    let real_time = replay("real-time", "timing-real-time");
+    let rates = |run: &serde_json::Value, cycle: usize| run["cycles"][cycle]["rates_rad_s"].clone();
+    // Lockstep steers from cycle 0; real time runs cycle 0 on no command.
+    assert_ne!(rates(&lockstep, 0), serde_json::json!([0.0, 0.0]));
+    assert_eq!(rates(&real_time, 0), serde_json::json!([0.0, 0.0]));
+    assert!(real_time["record"]["passed"].as_bool().unwrap());
+    // The later start costs slip: a real-time run is not the lockstep one.
+    let peak = |run: &serde_json::Value| run["record"]["peak_slip_deg"].as_f64().unwrap();
+    assert!(
+        peak(&real_time) > peak(&lockstep),
+        "{} {}",
+        peak(&real_time),
+        peak(&lockstep)
+    );
+}

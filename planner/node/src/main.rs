@@ -136,6 +136,11 @@ fn run(args: &Args) -> Result<(), String> {
         deadline,
         robust,
         iteration_budget,
+        timing: if args.lockstep {
+            cis_planner::closed_loop::LoopTiming::Lockstep
+        } else {
+            cis_planner::closed_loop::LoopTiming::RealTime
+        },
     }
     .build()
     .map_err(|e| e.to_string())?;

@@ -182,7 +182,7 @@ impl CampaignSetup {
         };
         let trace = closed_loop::run(
             &mut controller,
-            self.controller.deadline,
+            (self.controller.deadline, self.controller.timing),
             LoopParts {
                 car: &mut car,
                 sensor: &mut measure,

@@ -15,7 +15,7 @@ use cis_planner::campaign::run::{campaign_scenario, CampaignSetup, RunOutcome};
 use cis_planner::campaign::summary::Summary;
 use cis_planner::campaign::RunRecord;
 use cis_planner::cli::RobustArgs;
-use cis_planner::closed_loop::ControllerConfig;
+use cis_planner::closed_loop::{ControllerConfig, LoopTiming};
 use cis_planner::SolverKind;
 use clap::Args;
 
@@ -56,6 +56,11 @@ pub struct CampaignArgs {
     /// Bound on each solve, ms (as `planner --lockstep --deadline`; default none).
     #[arg(long, value_name = "MS")]
     pub deadline: Option<f64>,
+    /// When a cycle's command takes effect: `lockstep` (at once, as
+    /// `planner --lockstep`) or `real-time` (a cycle later, planned from the
+    /// predicted state, as the planner process in real time).
+    #[arg(long, value_enum, default_value = "lockstep")]
+    pub timing: LoopTiming,
     #[command(flatten)]
     pub robust: RobustArgs,
 }
@@ -91,6 +96,7 @@ fn controller_config(args: &CampaignArgs) -> Result<ControllerConfig, String> {
         deadline,
         robust: args.robust.options()?,
         iteration_budget: args.robust.iteration_budget()?,
+        timing: args.timing,
     })
 }
 
@@ -120,6 +126,9 @@ fn setup(args: &CampaignArgs) -> Result<CampaignSetup, String> {
     }
     if let Some(ms) = args.deadline {
         replay_prefix.push_str(&format!(" --deadline {ms}"));
+    }
+    if args.timing == LoopTiming::RealTime {
+        replay_prefix.push_str(" --timing real-time");
     }
     replay_prefix.push_str(&args.robust.replay_flags());
     if args.duration != 3.0 {
