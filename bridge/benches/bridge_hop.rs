@@ -181,6 +181,7 @@ fn main() {
                 solve_status: "succeeded".into(),
                 iterations: 20,
                 solve_ns: 1,
+                decision: cis_core::wire::DecisionRecord::cruise(),
             };
             plans.send(&plan).expect("send plan");
         }

@@ -12,11 +12,12 @@ use crate::state::{StateVector, SteeringRates};
 use crate::tube::DrivableTube;
 
 /// Version of the wire format; bumped on every incompatible change.
-pub const WIRE_VERSION: u16 = 2;
+pub const WIRE_VERSION: u16 = 3;
 
 /// Largest encoded message accepted, bytes (a tube of the default maximum
-/// quadrangles is about 130 KiB).
-pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
+/// quadrangles is about 130 KiB; a tube message carries up to four: its
+/// single tube and three candidates).
+pub const MAX_MESSAGE_BYTES: usize = 1024 * 1024;
 
 /// Carried by every message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -51,15 +52,66 @@ pub struct StateMsg {
     pub command_latency_ns: Option<u64>,
 }
 
-/// The drivable tube, published by `perception-stub` at 10 Hz.
+/// Which lane a candidate manoeuvre ends in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CandidateSide {
+    /// The neighbouring lane away from the curve's centre (left on a straight road).
+    Outside,
+    /// The neighbouring lane towards the curve's centre (right on a straight road).
+    Inside,
+    /// The host lane itself, when the obstacle leaves room for the horizon.
+    Host,
+}
+
+impl CandidateSide {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Outside => "outside",
+            Self::Inside => "inside",
+            Self::Host => "host",
+        }
+    }
+}
+
+/// One candidate manoeuvre's drivable tube (its `target_lane` the lane of `side`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateTube {
+    pub side: CandidateSide,
+    pub tube: DrivableTube,
+}
+
+/// The obstacle in the host lane as perception tracks it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ObstacleTrack {
+    /// From the car's CG to the obstacle's rear, along the host lane, m,
+    /// at the state the tube was generated for.
+    pub distance_m: f64,
+    /// The obstacle's speed along its lane, m/s (constant over the horizon).
+    pub speed_m_s: f64,
+}
+
+/// Most candidates a tube message carries (outside, inside, host).
+pub const MAX_CANDIDATES: usize = 3;
+
+/// The drivable tubes, published by `perception-stub` at 10 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TubeMsg {
     pub header: Header,
+    /// The single tube of a one-candidate consumer: the plain road before
+    /// the obstacle appears, then the first candidate's tube (the host lane
+    /// up to the obstacle when no candidate remains).
     pub tube: DrivableTube,
     /// The obstacle is in this tube (before it appears the tube is the plain road).
     pub obstacle_present: bool,
     /// The planning cycle of the state this tube was generated for.
     pub cycle: u64,
+    /// Every lane change that other road users leave open, each with its
+    /// side, in perception's order of preference (empty before the
+    /// obstacle). Added in version 3.
+    pub candidates: Vec<CandidateTube>,
+    /// The obstacle, once it appears. Added in version 3.
+    pub obstacle: Option<ObstacleTrack>,
 }
 
 /// Where a command came from.
@@ -79,6 +131,110 @@ pub enum CommandKind {
     /// soft-constrained recovery plan, which brings the car back with the
     /// least violation; flagged, with a brake request. Added in version 2.
     Recovery,
+    /// Braking alone avoids the obstacle: hold the lane and brake fully,
+    /// no lane change. Added in version 3.
+    Brake,
+}
+
+/// How a candidate's solve ended, whichever solver ran it (the SQP, or
+/// IPOPT behind it). Added in version 3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanStatus {
+    /// The solver converged (its plan may still fail the verifier).
+    Converged,
+    /// The solver found no point that holds every constraint.
+    Infeasible,
+    /// The cycle's deadline stopped the solve.
+    DeadlineExceeded,
+    /// The iteration (or time) limit stopped the solve.
+    IterationLimit,
+    /// Any other solver failure.
+    SolverFailed,
+    /// The inputs could not be posed: the tube too short for the horizon,
+    /// the car outside it, a state the model rejects.
+    InvalidInput,
+    /// No solve ran for this candidate this cycle.
+    NotSolved,
+}
+
+/// What the decision layer chose this cycle. Added in version 3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisionKind {
+    /// No obstacle yet: keep cruising.
+    Cruise,
+    /// Braking alone avoids the obstacle: no lane change.
+    Brake,
+    /// A verified lane change (its side in [`DecisionRecord::side`]).
+    Steer,
+    /// Neither braking nor any verified candidate avoids it: full braking
+    /// and the least-violating steering plan, flagged.
+    NoneFeasible,
+    /// The state or the tube is missing or stale: no decision was made
+    /// (the followed plan shifted, else the flagged fallback).
+    NoInput,
+}
+
+/// One candidate's solve this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CandidateReport {
+    pub side: CandidateSide,
+    pub status: PlanStatus,
+    /// The verifier accepted this cycle's plan (or the change under way
+    /// follows its previous verified plan, shifted).
+    pub verified: bool,
+    /// The verified plan's peak slip, deg.
+    pub peak_slip_deg: Option<f64>,
+    pub iterations: u32,
+    pub solve_ns: u64,
+}
+
+/// The cycle's decision and every candidate behind it. Added in version 3.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DecisionRecord {
+    pub decision: DecisionKind,
+    /// The lane steered into (`steer`), or the least-violating plan's
+    /// (`none_feasible`, flagged).
+    pub side: Option<CandidateSide>,
+    /// The braking check's margin, m (negative: braking alone falls short).
+    pub braking_margin_m: Option<f64>,
+    pub candidates: Vec<CandidateReport>,
+}
+
+impl DecisionRecord {
+    /// Before the obstacle appears.
+    pub fn cruise() -> Self {
+        Self {
+            decision: DecisionKind::Cruise,
+            side: None,
+            braking_margin_m: None,
+            candidates: Vec::new(),
+        }
+    }
+
+    fn check(&self, topic: &'static str) -> Result<(), DecodeError> {
+        let peaks = self
+            .candidates
+            .iter()
+            .filter_map(|c| c.peak_slip_deg.as_ref());
+        if !finite(peaks.chain(self.braking_margin_m.as_ref())) {
+            return Err(DecodeError::NotFinite {
+                topic,
+                field: "decision",
+            });
+        }
+        if self.candidates.len() > MAX_CANDIDATES {
+            return Err(DecodeError::Malformed {
+                topic,
+                reason: format!(
+                    "{} candidates, at most {MAX_CANDIDATES}",
+                    self.candidates.len()
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Steering command, published by `planner` once per 100 ms cycle.
@@ -109,6 +265,8 @@ pub struct PlanMsg {
     pub solve_status: String,
     pub iterations: u32,
     pub solve_ns: u64,
+    /// The decision this plan was commanded under. Added in version 3.
+    pub decision: DecisionRecord,
 }
 
 /// One planning cycle's latency audit.
@@ -139,6 +297,8 @@ pub struct AuditRecord {
     pub rejected_messages: u64,
     /// The previous command's publish -> apply latency reported by the sim, ns.
     pub command_to_apply_ns: Option<u64>,
+    /// The cycle's decision and its candidates. Added in version 3.
+    pub decision: DecisionRecord,
 }
 
 /// Why bytes are not a valid message.
@@ -204,6 +364,26 @@ impl WireMessage for TubeMsg {
         &mut self.header
     }
     // Tube geometry is validated by `DrivableTube::validate` where it is used.
+    fn check(&self) -> Result<(), DecodeError> {
+        if self.candidates.len() > MAX_CANDIDATES {
+            return Err(DecodeError::Malformed {
+                topic: Self::TOPIC,
+                reason: format!(
+                    "{} candidates, at most {MAX_CANDIDATES}",
+                    self.candidates.len()
+                ),
+            });
+        }
+        if let Some(track) = &self.obstacle {
+            if !finite([&track.distance_m, &track.speed_m_s]) {
+                return Err(DecodeError::NotFinite {
+                    topic: Self::TOPIC,
+                    field: "obstacle",
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl WireMessage for CommandMsg {
@@ -240,7 +420,7 @@ impl WireMessage for PlanMsg {
                 field: "controls or states",
             });
         }
-        Ok(())
+        self.decision.check(Self::TOPIC)
     }
 }
 
@@ -251,6 +431,9 @@ impl WireMessage for AuditRecord {
     }
     fn header_mut(&mut self) -> &mut Header {
         &mut self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        self.decision.check(Self::TOPIC)
     }
 }
 
@@ -386,9 +569,17 @@ mod tests {
         .unwrap();
         let tube = TubeMsg {
             header: header(1),
-            tube: scenario.tube,
+            tube: scenario.tube.clone(),
             obstacle_present: true,
             cycle: 4,
+            candidates: vec![CandidateTube {
+                side: CandidateSide::Inside,
+                tube: scenario.tube.clone(),
+            }],
+            obstacle: Some(ObstacleTrack {
+                distance_m: 55.0,
+                speed_m_s: 3.0,
+            }),
         };
         assert_eq!(decode::<TubeMsg>(&encode(&tube)).unwrap(), tube);
         let command = CommandMsg {
@@ -413,6 +604,7 @@ mod tests {
             solve_status: "succeeded".into(),
             iterations: 30,
             solve_ns: 1,
+            decision: steer(),
         };
         assert_eq!(decode::<PlanMsg>(&encode(&plan)).unwrap(), plan);
         let audit = AuditRecord {
@@ -435,8 +627,83 @@ mod tests {
             dropped_stale_sequences: 0,
             rejected_messages: 0,
             command_to_apply_ns: Some(3),
+            decision: DecisionRecord::cruise(),
         };
         assert_eq!(decode::<AuditRecord>(&encode(&audit)).unwrap(), audit);
+    }
+
+    fn steer() -> DecisionRecord {
+        DecisionRecord {
+            decision: DecisionKind::Steer,
+            side: Some(CandidateSide::Outside),
+            braking_margin_m: Some(-32.5),
+            candidates: vec![CandidateReport {
+                side: CandidateSide::Outside,
+                status: PlanStatus::Converged,
+                verified: true,
+                peak_slip_deg: Some(2.5),
+                iterations: 6,
+                solve_ns: 5_000_000,
+            }],
+        }
+    }
+
+    #[test]
+    fn candidates_and_decisions_are_checked() {
+        let scenario = crate::road::generate(
+            &crate::road::RoadSpec::default(),
+            &crate::VehicleParams::default(),
+        )
+        .unwrap();
+        let candidate = CandidateTube {
+            side: CandidateSide::Outside,
+            tube: scenario.tube.clone(),
+        };
+        let mut tube = TubeMsg {
+            header: header(1),
+            tube: scenario.tube,
+            obstacle_present: true,
+            cycle: 0,
+            candidates: vec![candidate; MAX_CANDIDATES + 1],
+            obstacle: None,
+        };
+        let text = decode::<TubeMsg>(&encode(&tube)).unwrap_err().to_string();
+        assert!(text.contains("4 candidates, at most 3"), "{text}");
+        tube.candidates.truncate(1);
+        tube.obstacle = Some(ObstacleTrack {
+            distance_m: f64::NAN,
+            speed_m_s: 0.0,
+        });
+        assert!(matches!(
+            decode::<TubeMsg>(&encode(&tube)),
+            Err(DecodeError::NotFinite {
+                field: "obstacle",
+                ..
+            })
+        ));
+        let mut decision = steer();
+        decision.candidates[0].peak_slip_deg = Some(f64::INFINITY);
+        let plan = PlanMsg {
+            header: header(3),
+            source_state_sequence: 9,
+            source_state_stamp_ns: 10,
+            cycle: 3,
+            kind: CommandKind::Plan,
+            controls_rad_s: vec![[0.1, 0.0]; 30],
+            states: vec![state().state; 301],
+            peak_slip_deg: 2.5,
+            solve_status: "succeeded".into(),
+            iterations: 30,
+            solve_ns: 1,
+            decision,
+        };
+        assert!(matches!(
+            decode::<PlanMsg>(&encode(&plan)),
+            Err(DecodeError::NotFinite {
+                field: "decision",
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -460,6 +727,14 @@ mod tests {
         assert!(
             text.contains(&format!("version {}", WIRE_VERSION + 1))
                 && text.contains(&format!("version {WIRE_VERSION}")),
+            "{text}"
+        );
+        // A version-2 tube (no candidates) is refused by its header alone.
+        let mut old = state();
+        old.header.version = 2;
+        let text = decode::<TubeMsg>(&encode(&old)).unwrap_err().to_string();
+        assert!(
+            text.contains("tube message has wire version 2, this build speaks version 3"),
             "{text}"
         );
     }

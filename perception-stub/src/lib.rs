@@ -1,6 +1,8 @@
 //! The tube generator's library: which tube to publish at a given time,
 //! from the road options or a scenario file. No transport here.
 
+pub mod traffic;
+
 use cis_core::text::line_and_column;
 use std::borrow::Cow;
 use std::path::Path;
@@ -8,9 +10,12 @@ use std::path::Path;
 use cis_core::jitter::{jittered_tube, JitterError, JitterSettings};
 use cis_core::road::{generate, plain_road, RoadError, RoadSpec};
 use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
-use cis_core::wire::{self, Header, TubeMsg, MAX_MESSAGE_BYTES, WIRE_VERSION};
+use cis_core::wire::{
+    self, CandidateTube, Header, ObstacleTrack, TubeMsg, MAX_MESSAGE_BYTES, WIRE_VERSION,
+};
 use cis_core::{DrivableTube, VehicleParams};
 use serde::Deserialize;
+use traffic::{CarOnRoad, OtherVehicle, Traffic};
 
 /// A scenario: the road and when the obstacle appears.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -24,6 +29,11 @@ pub struct ScenarioFile {
     /// Perception jitter; unset fields keep the flags' values.
     #[serde(default)]
     pub jitter: JitterOverrides,
+    /// The obstacle's constant speed along the host lane, m/s (unset: the flag's).
+    pub obstacle_speed_m_s: Option<f64>,
+    /// Other vehicles in the neighbouring lanes (`[[vehicle]]`).
+    #[serde(default)]
+    pub vehicle: Vec<OtherVehicle>,
 }
 
 /// The jitter a scenario file may set (`[jitter]`).
@@ -59,6 +69,9 @@ pub struct RoadOverrides {
     pub side: Option<cis_core::road::LaneChangeSide>,
     pub lane_width_m: Option<f64>,
     pub obstacle_m: Option<f64>,
+    /// The neighbouring lanes that exist, in order of preference (unset:
+    /// the flag's, by default the one lane of `side`).
+    pub lanes: Option<Vec<cis_core::road::LaneChangeSide>>,
 }
 
 impl RoadOverrides {
@@ -112,6 +125,14 @@ pub enum ScenarioError {
     InvalidTube { inputs: String, reason: String },
     #[error("scenario: {0}")]
     Jitter(#[from] JitterError),
+    #[error("perception jitter with several lanes, a moving obstacle or other vehicles is not supported (jitter applies to a single tube)")]
+    JitterWithTraffic,
+    #[error("{0}: give each neighbouring lane (outside, inside) at most once, at least one")]
+    Lanes(String),
+    #[error("{name}: {count} vehicles, at most 16")]
+    TooManyVehicles { name: String, count: usize },
+    #[error("{name}: the vehicle's lane is not one of the road's lanes ({lanes})")]
+    VehicleLane { name: String, lanes: String },
 }
 
 /// Reads a TOML scenario file; errors name the file, the line and the field.
@@ -220,8 +241,8 @@ pub fn check_ranges(
 pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
 
 /// The tubes of a run: the plain road until the obstacle appears, then the
-/// lane-change tube with the obstacle `obstacle_m` ahead of where a car
-/// cruising from the origin then is.
+/// lane-change tubes with the obstacle `obstacle_m` ahead of where a car
+/// cruising from the origin then is, one per candidate lane.
 #[derive(Debug, Clone)]
 pub struct TubeSchedule {
     pub appears_s: f64,
@@ -230,6 +251,7 @@ pub struct TubeSchedule {
     plain: DrivableTube,
     with_obstacle: DrivableTube,
     jitter: JitterSettings,
+    traffic: Traffic,
 }
 
 /// The tube perceived in one cycle.
@@ -239,7 +261,21 @@ pub struct Perceived<'a> {
     pub obstacle_present: bool,
     /// Why this cycle's jittered tube was unusable (the exact one is used).
     pub jitter_failure: Option<JitterError>,
+    /// The candidate lane changes (empty before the obstacle).
+    pub candidates: Vec<CandidateTube>,
+    /// Lanes dropped this cycle: other vehicles leave no room for the reach.
+    pub dropped_candidates: u32,
+    pub obstacle: Option<ObstacleTrack>,
 }
+
+/// The obstacle speeds accepted, m/s (forwards along the host lane).
+pub const OBSTACLE_SPEED_RANGE_M_S: (f64, f64) = (0.0, 70.0);
+/// Another vehicle's start position, m, and speed, m/s.
+pub const VEHICLE_POSITION_RANGE_M: (f64, f64) = (-500.0, 1000.0);
+pub const VEHICLE_SPEED_RANGE_M_S: (f64, f64) = (0.0, 70.0);
+pub const VEHICLE_LENGTH_RANGE_M: (f64, f64) = (2.0, 25.0);
+/// Other vehicles accepted.
+pub const MAX_VEHICLES: usize = 16;
 
 impl TubeSchedule {
     pub fn new(spec: &RoadSpec, appears_s: f64) -> Result<Self, ScenarioError> {
@@ -260,10 +296,11 @@ impl TubeSchedule {
         let plain = plain_road(&shifted)?;
         let with_obstacle = generate(&shifted, &VehicleParams::default())?.tube;
         for tube in [&plain, &with_obstacle] {
-            check_publishable(tube, spec, appears_s)?;
+            check_publishable(&[tube], spec, appears_s)?;
         }
         Ok(Self {
             appears_s,
+            traffic: Traffic::single(spec.side),
             road: shifted,
             plain,
             with_obstacle,
@@ -274,7 +311,42 @@ impl TubeSchedule {
     /// Jitters the perceived tubes from cycle to cycle (checked first).
     pub fn with_jitter(mut self, jitter: JitterSettings) -> Result<Self, ScenarioError> {
         jitter.check()?;
+        if !jitter.is_off() && !self.traffic.is_single() {
+            return Err(ScenarioError::JitterWithTraffic);
+        }
         self.jitter = jitter;
+        Ok(self)
+    }
+
+    /// The road's lanes, the obstacle's speed and the other vehicles
+    /// (checked; `names` says how the user gave them). The message with
+    /// every candidate must fit the wire.
+    pub fn with_traffic(
+        mut self,
+        traffic: Traffic,
+        names: &TrafficNames,
+    ) -> Result<Self, ScenarioError> {
+        check_traffic(&traffic, names)?;
+        if !self.jitter.is_off() && !traffic.is_single() {
+            return Err(ScenarioError::JitterWithTraffic);
+        }
+        self.traffic = traffic;
+        // The longest candidates come with free lanes at the appearance.
+        let free = Traffic {
+            vehicles: Vec::new(),
+            ..self.traffic.clone()
+        };
+        let car = self.cruising_car(self.appears_s);
+        let (tubes, _) = traffic::candidates(
+            &self.road,
+            &free,
+            self.road.obstacle_m,
+            self.appears_s,
+            &car,
+        );
+        let mut all: Vec<&DrivableTube> = vec![&self.plain];
+        all.extend(tubes.iter().map(|c| &c.tube));
+        check_publishable(&all, &self.road, self.appears_s)?;
         Ok(self)
     }
 
@@ -282,14 +354,36 @@ impl TubeSchedule {
         &self.jitter
     }
 
-    /// The tube perceived in `cycle`, at simulated time `t_s`: the exact one,
-    /// or with the cycle's jitter (a pure function of the seed and cycle).
+    pub fn traffic(&self) -> &Traffic {
+        &self.traffic
+    }
+
+    /// Where a car cruising at the road's speed from the origin is at `t_s`.
+    pub fn cruising_car(&self, t_s: f64) -> CarOnRoad {
+        CarOnRoad {
+            arc_m: self.road.speed_m_s * t_s,
+            speed_m_s: self.road.speed_m_s,
+        }
+    }
+
+    /// The tube perceived in `cycle`, at simulated time `t_s`, for a car
+    /// cruising from the origin.
     pub fn perceived(&self, t_s: f64, cycle: u64) -> Perceived<'_> {
+        self.perceived_for(t_s, cycle, &self.cruising_car(t_s))
+    }
+
+    /// The tubes perceived in `cycle`, at simulated time `t_s`, for the car
+    /// at `car`: the exact ones, or with the cycle's jitter (a pure
+    /// function of the seed and cycle).
+    pub fn perceived_for(&self, t_s: f64, cycle: u64, car: &CarOnRoad) -> Perceived<'_> {
         let (exact, obstacle_present) = self.at(t_s);
         let mut perceived = Perceived {
             tube: Cow::Borrowed(exact),
             obstacle_present,
             jitter_failure: None,
+            candidates: Vec::new(),
+            dropped_candidates: 0,
+            obstacle: None,
         };
         if !self.jitter.is_off() {
             let draw = self.jitter.draw(cycle);
@@ -298,7 +392,48 @@ impl TubeSchedule {
                 Err(e) => perceived.jitter_failure = Some(e),
             }
         }
+        if !obstacle_present {
+            return perceived;
+        }
+        let obstacle_m = self.obstacle_at(t_s);
+        perceived.obstacle = Some(ObstacleTrack {
+            distance_m: obstacle_m - car.arc_m,
+            speed_m_s: self.traffic.obstacle_speed_m_s,
+        });
+        if self.traffic.is_single() {
+            // Today's tube, exactly (jittered or not).
+            perceived.candidates = vec![CandidateTube {
+                side: side_of(self.road.side),
+                tube: perceived.tube.clone().into_owned(),
+            }];
+            return perceived;
+        }
+        let moved_m = obstacle_m - self.road.obstacle_m;
+        let road = RoadSpec {
+            end_m: self.road.end_m + moved_m,
+            ..self.road.clone()
+        };
+        let (candidates, dropped) = traffic::candidates(&road, &self.traffic, obstacle_m, t_s, car);
+        perceived.tube = match candidates.first() {
+            Some(first) => Cow::Owned(first.tube.clone()),
+            None => traffic::host_lane_to(&road, obstacle_m)
+                .map(Cow::Owned)
+                .unwrap_or(perceived.tube),
+        };
+        perceived.candidates = candidates;
+        perceived.dropped_candidates = dropped;
         perceived
+    }
+
+    /// The obstacle's arc length along the host lane at `t_s` (it moves
+    /// from its appearance on), m.
+    pub fn obstacle_at(&self, t_s: f64) -> f64 {
+        self.road.obstacle_m + self.traffic.obstacle_speed_m_s * (t_s - self.appears_s).max(0.0)
+    }
+
+    /// The road in the run's frame.
+    pub fn road(&self) -> &RoadSpec {
+        &self.road
     }
 
     /// The tube at simulated time `t_s` and whether it holds the obstacle.
@@ -315,10 +450,94 @@ impl TubeSchedule {
     }
 }
 
-/// Checks that `tube` is valid and fits one wire message, as the planner
-/// and the transport will judge it: better at start-up than at the first state.
+fn side_of(side: cis_core::road::LaneChangeSide) -> wire::CandidateSide {
+    match side {
+        cis_core::road::LaneChangeSide::Outside => wire::CandidateSide::Outside,
+        cis_core::road::LaneChangeSide::Inside => wire::CandidateSide::Inside,
+    }
+}
+
+/// How the user named each traffic input: a flag, or a scenario file's key.
+#[derive(Debug, Clone)]
+pub struct TrafficNames {
+    pub lanes: String,
+    pub obstacle_speed: String,
+    pub vehicles: String,
+}
+
+impl Default for TrafficNames {
+    /// The flags.
+    fn default() -> Self {
+        Self {
+            lanes: "--lanes".into(),
+            obstacle_speed: "--obstacle-speed".into(),
+            vehicles: "--vehicle".into(),
+        }
+    }
+}
+
+fn check_traffic(traffic: &Traffic, names: &TrafficNames) -> Result<(), ScenarioError> {
+    let mut lanes = traffic.lanes.clone();
+    lanes.sort_by_key(|l| *l as u8);
+    lanes.dedup();
+    if traffic.lanes.is_empty() || lanes.len() != traffic.lanes.len() {
+        return Err(ScenarioError::Lanes(names.lanes.clone()));
+    }
+    if traffic.vehicles.len() > MAX_VEHICLES {
+        return Err(ScenarioError::TooManyVehicles {
+            name: names.vehicles.clone(),
+            count: traffic.vehicles.len(),
+        });
+    }
+    let range = |name: String, value: f64, (min, max): (f64, f64), unit| {
+        if value >= min && value <= max {
+            Ok(())
+        } else {
+            Err(ScenarioError::OutOfRange {
+                name,
+                value,
+                min,
+                max,
+                unit,
+            })
+        }
+    };
+    range(
+        names.obstacle_speed.clone(),
+        traffic.obstacle_speed_m_s,
+        OBSTACLE_SPEED_RANGE_M_S,
+        "m/s",
+    )?;
+    for (i, v) in traffic.vehicles.iter().enumerate() {
+        let name = |field: &str| format!("{} {} {field}", names.vehicles, i + 1);
+        range(
+            name("position_m"),
+            v.position_m,
+            VEHICLE_POSITION_RANGE_M,
+            "m",
+        )?;
+        range(
+            name("speed_m_s"),
+            v.speed_m_s,
+            VEHICLE_SPEED_RANGE_M_S,
+            "m/s",
+        )?;
+        range(name("length_m"), v.length_m, VEHICLE_LENGTH_RANGE_M, "m")?;
+        if !traffic.lanes.contains(&v.lane) {
+            return Err(ScenarioError::VehicleLane {
+                name: name("lane"),
+                lanes: names.lanes.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Checks that the tubes are valid and fit one wire message together, as
+/// the planner and the transport will judge them: better at start-up than
+/// at the first state.
 fn check_publishable(
-    tube: &DrivableTube,
+    tubes: &[&DrivableTube],
     spec: &RoadSpec,
     appears_s: f64,
 ) -> Result<(), ScenarioError> {
@@ -329,11 +548,16 @@ fn check_publishable(
             compact(appears_s)
         )
     };
-    tube.validate(DEFAULT_MAX_QUADRANGLES)
-        .map_err(|e| ScenarioError::InvalidTube {
-            inputs: inputs(),
-            reason: e.to_string(),
-        })?;
+    for tube in tubes {
+        tube.validate(DEFAULT_MAX_QUADRANGLES)
+            .map_err(|e| ScenarioError::InvalidTube {
+                inputs: inputs(),
+                reason: e.to_string(),
+            })?;
+    }
+    let Some(first) = tubes.first() else {
+        return Ok(());
+    };
     let message = TubeMsg {
         header: Header {
             version: WIRE_VERSION,
@@ -341,14 +565,29 @@ fn check_publishable(
             publisher_id: u32::MAX,
             stamp_ns: u64::MAX,
         },
-        tube: tube.clone(),
+        tube: (*first).clone(),
         obstacle_present: true,
         cycle: u64::MAX,
+        // The single tube goes out as the first candidate too.
+        candidates: tubes
+            .iter()
+            .map(|t| CandidateTube {
+                side: wire::CandidateSide::Outside,
+                tube: (*t).clone(),
+            })
+            .collect(),
+        obstacle: Some(ObstacleTrack {
+            distance_m: f64::MAX,
+            speed_m_s: f64::MAX,
+        }),
     };
     let mut buffer = vec![0; MAX_MESSAGE_BYTES];
     wire::encode_into(&message, &mut buffer).map_err(|e| ScenarioError::InvalidTube {
         inputs: inputs(),
-        reason: format!("it does not fit a message: {e}"),
+        reason: format!(
+            "{} tube(s) do not fit a message: {e}",
+            message.candidates.len()
+        ),
     })?;
     Ok(())
 }

@@ -12,12 +12,49 @@ use cis_core::wire::{StateMsg, TubeMsg};
 use cis_transport::{services, Receiver, Sender};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
-use perception_stub::{check_ranges, read_scenario, InputNames, TubeSchedule};
+use perception_stub::traffic::{arc_along_host, CarOnRoad, OtherVehicle, Traffic};
+use perception_stub::{check_ranges, read_scenario, InputNames, TrafficNames, TubeSchedule};
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
 enum Side {
     Outside,
     Inside,
+}
+
+impl Side {
+    fn lane(self) -> LaneChangeSide {
+        match self {
+            Side::Outside => LaneChangeSide::Outside,
+            Side::Inside => LaneChangeSide::Inside,
+        }
+    }
+}
+
+/// `LANE:POSITION_M:SPEED_M_S[:LENGTH_M]`, e.g. `outside:-20:40`.
+fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
+    let parts: Vec<&str> = text.split(':').collect();
+    if !(3..=4).contains(&parts.len()) {
+        return Err(format!(
+            "`{text}`: expected LANE:POSITION_M:SPEED_M_S[:LENGTH_M]"
+        ));
+    }
+    let lane = Side::from_str(parts[0], true)
+        .map_err(|_| format!("`{text}`: lane `{}` is not outside or inside", parts[0]))?
+        .lane();
+    let number = |i: usize, what: &str| {
+        parts[i]
+            .parse::<f64>()
+            .map_err(|e| format!("`{text}`: {what} `{}`: {e}", parts[i]))
+    };
+    Ok(OtherVehicle {
+        lane,
+        position_m: number(1, "position")?,
+        speed_m_s: number(2, "speed")?,
+        length_m: match parts.len() {
+            4 => number(3, "length")?,
+            _ => perception_stub::traffic::DEFAULT_VEHICLE_LENGTH_M,
+        },
+    })
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -47,6 +84,18 @@ struct Args {
     /// Which neighbouring lane the tube leads into.
     #[arg(long, value_enum, default_value = "outside")]
     side: Side,
+    /// The neighbouring lanes that exist, in order of preference, each a
+    /// candidate lane change (default: the one of --side).
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "LANE,..")]
+    lanes: Vec<Side>,
+    /// The obstacle's constant speed along the host lane, m/s, in [0, 70].
+    #[arg(long, value_name = "M/S", default_value_t = 0.0)]
+    obstacle_speed: f64,
+    /// Another vehicle, `LANE:POSITION_M:SPEED_M_S[:LENGTH_M]`: its centre's
+    /// arc length from the car's start at time 0 (negative: behind), its
+    /// constant speed; repeatable.
+    #[arg(long, value_name = "SPEC", value_parser = parse_vehicle)]
+    vehicle: Vec<OtherVehicle>,
     /// Lane width, m, in [2.5, 10].
     #[arg(long, value_name = "M", default_value_t = 3.7)]
     lane_width: f64,
@@ -79,9 +128,10 @@ struct Args {
     /// Seed of the jitter: cycle k's draws are a function of (seed, k) alone.
     #[arg(long, value_name = "N", default_value_t = 0)]
     jitter_seed: u64,
-    /// A TOML scenario file (`obstacle_appears_s`, `[road]` radius_m, straight,
-    /// turn, side, lane_width_m, obstacle_m, `[jitter]` edge_sigma_m,
-    /// obstacle_sigma_m, seed); it overrides the flags.
+    /// A TOML scenario file (`obstacle_appears_s`, `obstacle_speed_m_s`,
+    /// `[road]` radius_m, straight, turn, side, lanes, lane_width_m,
+    /// obstacle_m, `[jitter]` edge_sigma_m, obstacle_sigma_m, seed,
+    /// `[[vehicle]]` lane, position_m, speed_m_s, length_m); it overrides the flags.
     #[arg(long, value_name = "FILE")]
     scenario_file: Option<PathBuf>,
     /// Print the tube with the obstacle as JSON and exit (no iceoryx2).
@@ -149,6 +199,16 @@ fn run(args: &Args) -> Result<(), String> {
             .replace("obstacle_sigma_m", "--obstacle-jitter"));
     }
     let mut names = InputNames::default();
+    let mut traffic = Traffic {
+        lanes: if args.lanes.is_empty() {
+            vec![spec.side]
+        } else {
+            args.lanes.iter().map(|l| l.lane()).collect()
+        },
+        obstacle_speed_m_s: args.obstacle_speed,
+        vehicles: args.vehicle.clone(),
+    };
+    let mut traffic_names = TrafficNames::default();
     if let Some(path) = &args.scenario_file {
         let scenario = read_scenario(path).map_err(|e| e.to_string())?;
         scenario.road.apply(&mut spec);
@@ -165,6 +225,20 @@ fn run(args: &Args) -> Result<(), String> {
             names.obstacle = key("road.obstacle_m");
         }
         names.appears = key("obstacle_appears_s");
+        if let Some(lanes) = &scenario.road.lanes {
+            traffic.lanes = lanes.clone();
+            traffic_names.lanes = key("road.lanes");
+        } else if scenario.road.side.is_some() && args.lanes.is_empty() {
+            traffic.lanes = vec![spec.side];
+        }
+        if let Some(speed) = scenario.obstacle_speed_m_s {
+            traffic.obstacle_speed_m_s = speed;
+            traffic_names.obstacle_speed = key("obstacle_speed_m_s");
+        }
+        if !scenario.vehicle.is_empty() {
+            traffic.vehicles = scenario.vehicle.clone();
+            traffic_names.vehicles = key("vehicle");
+        }
         scenario.jitter.apply(&mut jitter);
         jitter
             .check()
@@ -174,6 +248,7 @@ fn run(args: &Args) -> Result<(), String> {
     // a tube of that length.
     check_ranges(&spec, appears_s, &names).map_err(|e| e.to_string())?;
     let schedule = TubeSchedule::new(&spec, appears_s)
+        .and_then(|s| s.with_traffic(traffic, &traffic_names))
         .and_then(|s| s.with_jitter(jitter))
         .map_err(|e| e.to_string())?;
     if args.print_json {
@@ -223,7 +298,18 @@ fn run(args: &Args) -> Result<(), String> {
         }
         for state in cycle_states {
             let t_s = state.sim_time_ns as f64 * 1e-9;
-            let perceived = schedule.perceived(t_s, state.cycle);
+            let car = CarOnRoad {
+                arc_m: arc_along_host(schedule.road(), [state.state[0], state.state[1]]),
+                speed_m_s: state.state[3],
+            };
+            let perceived = schedule.perceived_for(t_s, state.cycle, &car);
+            if perceived.dropped_candidates > 0 {
+                tracing::debug!(
+                    cycle = state.cycle,
+                    dropped = perceived.dropped_candidates,
+                    "lanes without room for the car's reach"
+                );
+            }
             if let Some(e) = &perceived.jitter_failure {
                 jitter_failures += 1;
                 tracing::warn!(
@@ -237,6 +323,8 @@ fn run(args: &Args) -> Result<(), String> {
                 tube: perceived.tube.into_owned(),
                 obstacle_present: perceived.obstacle_present,
                 cycle: state.cycle,
+                candidates: perceived.candidates,
+                obstacle: perceived.obstacle,
             };
             if let Err(e) = tubes.send(&message) {
                 failure = Some(e.to_string());
@@ -245,6 +333,7 @@ fn run(args: &Args) -> Result<(), String> {
             tracing::debug!(
                 cycle = state.cycle,
                 obstacle_present = message.obstacle_present,
+                candidates = message.candidates.len(),
                 "tube published"
             );
         }

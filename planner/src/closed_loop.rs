@@ -117,6 +117,7 @@ impl LoopTrace {
                 CommandKind::Fallback => counts.fallback += 1,
                 CommandKind::Cruise => counts.cruise += 1,
                 CommandKind::Recovery => counts.recovery += 1,
+                CommandKind::Brake => counts.brake += 1,
             }
             counts.brake_requests += u64::from(c.brake_request);
         }

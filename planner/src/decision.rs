@@ -9,10 +9,11 @@ use cis_core::road::LaneChangeSide;
 
 use crate::{Plan, PlanError};
 
-/// One candidate manoeuvre as the decision sees it.
+/// One candidate manoeuvre as the decision sees it; `S` names its lane
+/// (a neighbouring lane, or the wire's candidate side with the host lane).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Candidate {
-    pub side: LaneChangeSide,
+pub struct Candidate<S = LaneChangeSide> {
+    pub side: S,
     /// Whether the verifier accepted the plan.
     pub verified: bool,
     pub peak_slip_deg: f64,
@@ -21,10 +22,10 @@ pub struct Candidate {
     pub violation: f64,
 }
 
-impl Candidate {
+impl<S: Copy> Candidate<S> {
     /// The candidate a solve gave: a plan (verified), a rejected plan (its
     /// worst violation), or no plan at all.
-    pub fn from_result(side: LaneChangeSide, result: &Result<Plan, PlanError>) -> Self {
+    pub fn from_result(side: S, result: &Result<Plan, PlanError>) -> Self {
         let of_plan = |plan: &Plan| Self {
             side,
             verified: plan.verdict.feasible,
@@ -58,19 +59,14 @@ impl Candidate {
 
 /// What to command.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Decision {
+pub enum Decision<S = LaneChangeSide> {
     /// Braking alone avoids the obstacle: no lane change.
     Brake,
     /// Change into `side`, whose verified plan peaks at `peak_slip_deg`.
-    Steer {
-        side: LaneChangeSide,
-        peak_slip_deg: f64,
-    },
+    Steer { side: S, peak_slip_deg: f64 },
     /// Neither braking nor any verified plan avoids it: brake fully; the
     /// least-violating plan's side (never verified) is offered, flagged.
-    NoneFeasible {
-        least_violation: Option<LaneChangeSide>,
-    },
+    NoneFeasible { least_violation: Option<S> },
 }
 
 /// Decides from the braking verdict and the candidates. `under_way` is the
@@ -78,12 +74,12 @@ pub enum Decision {
 /// verified (no chattering between sides, and no abandoning a change
 /// halfway for braking, which was judged along the host lane). Ties go
 /// to the earlier candidate.
-pub fn decide(
+pub fn decide<S: Copy + PartialEq>(
     braking: &BrakingVerdict,
-    candidates: &[Candidate],
-    under_way: Option<LaneChangeSide>,
-) -> Decision {
-    let steer = |c: &Candidate| Decision::Steer {
+    candidates: &[Candidate<S>],
+    under_way: Option<S>,
+) -> Decision<S> {
+    let steer = |c: &Candidate<S>| Decision::Steer {
         side: c.side,
         peak_slip_deg: c.peak_slip_deg,
     };
@@ -157,7 +153,8 @@ mod tests {
     fn braking_first_when_it_avoids_the_obstacle() {
         let both = [verified(Outside, 2.5), verified(Inside, 3.6)];
         assert_eq!(decide(&braking(true), &both, None), Decision::Brake);
-        assert_eq!(decide(&braking(true), &[], None), Decision::Brake);
+        let none: [Candidate; 0] = [];
+        assert_eq!(decide(&braking(true), &none, None), Decision::Brake);
     }
 
     #[test]

@@ -15,6 +15,7 @@ pub mod audit;
 pub mod campaign;
 pub mod cli;
 pub mod closed_loop;
+pub mod decider;
 pub mod decision;
 pub mod envelope;
 pub mod error;

@@ -529,3 +529,14 @@ fn previous(slot: &Option<(Plan, u64)>, cycle: u64) -> Option<&Plan> {
         .filter(|(_, from)| from + 1 == cycle)
         .map(|(plan, _)| plan)
 }
+
+impl MpcController {
+    /// The recovery plan commanded for `cycle`, if that cycle's command
+    /// was one (never verified: its verdict says by how much it violates).
+    pub fn recovery_plan(&self, cycle: u64) -> Option<&Plan> {
+        self.last_recovery
+            .as_ref()
+            .filter(|(_, from)| *from == cycle)
+            .map(|(plan, _)| plan)
+    }
+}

@@ -87,9 +87,17 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
 
     let tube = TubeMsg {
         header: tubes.next_header(),
-        tube: scenario.tube,
+        tube: scenario.tube.clone(),
         obstacle_present: true,
         cycle: 0,
+        candidates: vec![cis_core::wire::CandidateTube {
+            side: cis_core::wire::CandidateSide::Outside,
+            tube: scenario.tube,
+        }],
+        obstacle: Some(cis_core::wire::ObstacleTrack {
+            distance_m: 55.0,
+            speed_m_s: 0.0,
+        }),
     };
     tubes.send(&tube).unwrap();
     states.send(&state).unwrap();
@@ -182,9 +190,17 @@ fn a_stale_state_gives_the_flagged_fallback() {
     tubes
         .send(&TubeMsg {
             header: tubes.next_header(),
-            tube: scenario.tube,
+            tube: scenario.tube.clone(),
             obstacle_present: true,
             cycle: 0,
+            candidates: vec![cis_core::wire::CandidateTube {
+                side: cis_core::wire::CandidateSide::Outside,
+                tube: scenario.tube,
+            }],
+            obstacle: Some(cis_core::wire::ObstacleTrack {
+                distance_m: 55.0,
+                speed_m_s: 0.0,
+            }),
         })
         .unwrap();
     let mut header = states.next_header();
@@ -246,9 +262,17 @@ fn a_stale_tube_gives_the_flagged_fallback() {
     tubes
         .send(&TubeMsg {
             header: tube_header,
-            tube: scenario.tube,
+            tube: scenario.tube.clone(),
             obstacle_present: true,
             cycle: 0,
+            candidates: vec![cis_core::wire::CandidateTube {
+                side: cis_core::wire::CandidateSide::Outside,
+                tube: scenario.tube,
+            }],
+            obstacle: Some(cis_core::wire::ObstacleTrack {
+                distance_m: 55.0,
+                speed_m_s: 0.0,
+            }),
         })
         .unwrap();
     let state = StateMsg {
@@ -380,6 +404,7 @@ fn the_bridge_forwards_only_valid_plans_and_audits() {
         solve_status: "succeeded".into(),
         iterations: 12,
         solve_ns: 1,
+        decision: cis_core::wire::DecisionRecord::cruise(),
     };
     let good_plan = wire::encode(&plan);
     let mut wrong_version = plan.clone();
@@ -410,6 +435,7 @@ fn the_bridge_forwards_only_valid_plans_and_audits() {
         dropped_stale_sequences: 0,
         rejected_messages: 0,
         command_to_apply_ns: None,
+        decision: cis_core::wire::DecisionRecord::cruise(),
     };
     audits.send(&audit).unwrap();
 

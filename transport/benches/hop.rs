@@ -41,6 +41,7 @@ fn plan(header: cis_core::wire::Header) -> PlanMsg {
         solve_status: "succeeded".into(),
         iterations: 30,
         solve_ns: 1,
+        decision: cis_core::wire::DecisionRecord::cruise(),
     }
 }
 

@@ -123,13 +123,15 @@ impl Sim {
             CommandKind::Fallback => "fallback",
             CommandKind::Cruise => "cruise",
             CommandKind::Recovery => "recovery",
+            CommandKind::Brake => "brake",
         };
         *self.kinds.entry(kind).or_default() += 1;
         if command.brake_request {
             self.brake_requests += 1;
             tracing::warn!(
                 cycle = command.cycle,
-                "fallback command: hold the lane and brake (braking is not modelled)"
+                kind,
+                "brake requested (braking is not modelled: the speed stays)"
             );
         }
         self.last_command = Some(command);

@@ -3,9 +3,12 @@
 
 use std::time::Duration;
 
-use cis_core::wire::{AuditRecord, CommandKind, CommandMsg, PlanMsg, StateMsg, TubeMsg};
+use cis_core::wire::{
+    AuditRecord, CommandKind, CommandMsg, DecisionKind, DecisionRecord, PlanMsg, PlanStatus,
+    StateMsg, TubeMsg,
+};
 use cis_planner::audit::AuditHandle;
-use cis_planner::mpc::MpcController;
+use cis_planner::decider::{DecidedCycle, Decider};
 use cis_transport::receiver::ReceiveCounters;
 use cis_transport::{monotonic_ns, services, Sender};
 use iceoryx2::prelude::*;
@@ -34,7 +37,7 @@ pub struct Loop {
     max_state_age_ns: u64,
     max_tube_age_ns: u64,
     deadline: Option<Duration>,
-    controller: MpcController,
+    controller: Decider,
     commands: Sender<CommandMsg>,
     plans: Sender<PlanMsg>,
     audits: Sender<AuditRecord>,
@@ -58,7 +61,7 @@ impl Loop {
     pub fn new(
         node: &Node<ipc::Service>,
         args: &Args,
-        controller: MpcController,
+        controller: Decider,
         deadline: Option<Duration>,
         audit: AuditHandle,
     ) -> Result<Self, String> {
@@ -231,6 +234,24 @@ impl Loop {
             rejected_messages = self.rejected,
             // Cycles between the state and the command it gives.
             planned_ahead = u64::from(!self.lockstep),
+            decision = Empty,
+            side = Empty,
+            braking_margin_m = Empty,
+            outside_status = Empty,
+            outside_verified = Empty,
+            outside_peak_slip_deg = Empty,
+            outside_iterations = Empty,
+            outside_solve_ns = Empty,
+            inside_status = Empty,
+            inside_verified = Empty,
+            inside_peak_slip_deg = Empty,
+            inside_iterations = Empty,
+            inside_solve_ns = Empty,
+            host_status = Empty,
+            host_verified = Empty,
+            host_peak_slip_deg = Empty,
+            host_iterations = Empty,
+            host_solve_ns = Empty,
             // The model planned with (estimated online unless --estimate off).
             model_mu_front = friction[0],
             model_mu_rear = friction[1],
@@ -273,11 +294,8 @@ impl Loop {
         }
         let (answer_cycle, plan_from, deadline) = (target.cycle, target.from, target.deadline);
         self.controller.set_deadline(deadline);
-        let decision = match (&tube, input_problem) {
-            (Some(tube), None) => {
-                self.controller
-                    .cycle(answer_cycle, &plan_from, &tube.tube, tube.obstacle_present)
-            }
+        let decided = match (&tube, input_problem) {
+            (Some(tube), None) => self.controller.cycle(answer_cycle, &plan_from, tube),
             (tube, problem) => {
                 let reason = problem.unwrap_or_default();
                 tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane, brake)");
@@ -286,9 +304,22 @@ impl Loop {
                     (!state_is_stale).then_some(&plan_from),
                     tube.as_ref().map(|t| &t.tube),
                 );
-                cis_planner::mpc::CycleDecision::fallback("stale_input", reason, rates)
+                DecidedCycle {
+                    command: cis_planner::mpc::CycleDecision::fallback(
+                        "stale_input",
+                        reason,
+                        rates,
+                    ),
+                    record: DecisionRecord {
+                        decision: DecisionKind::NoInput,
+                        ..DecisionRecord::cruise()
+                    },
+                    status: PlanStatus::NotSolved,
+                }
             }
         };
+        record_decision(&span, &decided.record);
+        let decision = &decided.command;
         if let Some(why) = &decision.failure {
             match decision.kind {
                 CommandKind::Shifted => {
@@ -326,6 +357,7 @@ impl Loop {
                 solve_status: decision.status.clone(),
                 iterations: decision.iterations as u32,
                 solve_ns: (decision.solve_s * 1e9) as u64,
+                decision: decided.record.clone(),
             };
             self.plans.send(&message).map_err(|e| e.to_string())?;
         }
@@ -333,7 +365,8 @@ impl Loop {
         let state_to_command_ns = published_ns.saturating_sub(state.header.stamp_ns);
         let within =
             |limit: Duration| published_ns.saturating_sub(taken_ns) <= limit.as_nanos() as u64;
-        let deadline_met = decision.status != "deadline_exceeded" && deadline.is_none_or(within);
+        let deadline_met =
+            decided.status != PlanStatus::DeadlineExceeded && deadline.is_none_or(within);
         span.record(
             "kind",
             format!("{:?}", decision.kind).to_lowercase().as_str(),
@@ -345,7 +378,7 @@ impl Loop {
         drop(span);
         self.last_answer = Some(command);
         self.cycles += 1;
-        self.publish_audit(&state, &decision)
+        self.publish_audit(&state, &decided)
     }
 
     /// Which cycle this state's command is for, planned from which state,
@@ -422,11 +455,8 @@ impl Loop {
     }
 
     /// Publishes the record the audit layer wrote for the cycle that just closed.
-    fn publish_audit(
-        &mut self,
-        state: &StateMsg,
-        decision: &cis_planner::mpc::CycleDecision,
-    ) -> Result<(), String> {
+    fn publish_audit(&mut self, state: &StateMsg, decided: &DecidedCycle) -> Result<(), String> {
+        let decision = &decided.command;
         let Some(record) = self.audit.take() else {
             return Ok(());
         };
@@ -454,10 +484,40 @@ impl Loop {
             dropped_stale_sequences: self.dropped,
             rejected_messages: self.rejected,
             command_to_apply_ns: state.command_latency_ns,
+            decision: decided.record.clone(),
         };
         self.audits
             .send(&message)
             .map(|_| ())
             .map_err(|e| e.to_string())
+    }
+}
+
+/// Records the decision on the cycle's span (so in the audit line): the
+/// decision, its side, the braking margin and each candidate's solve.
+fn record_decision(span: &tracing::Span, record: &DecisionRecord) {
+    fn name(value: &impl serde::Serialize) -> String {
+        serde_json::to_value(value)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default()
+    }
+    span.record("decision", name(&record.decision).as_str());
+    if let Some(side) = record.side {
+        span.record("side", side.name());
+    }
+    if let Some(margin) = record.braking_margin_m {
+        span.record("braking_margin_m", margin);
+    }
+    for c in &record.candidates {
+        // The span declares every side's fields; a name not declared is ignored.
+        let key = |what: &str| format!("{}_{what}", c.side.name());
+        span.record(key("status").as_str(), name(&c.status).as_str());
+        span.record(key("verified").as_str(), c.verified);
+        if let Some(peak) = c.peak_slip_deg {
+            span.record(key("peak_slip_deg").as_str(), peak);
+        }
+        span.record(key("iterations").as_str(), c.iterations);
+        span.record(key("solve_ns").as_str(), c.solve_ns);
     }
 }

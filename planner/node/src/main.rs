@@ -14,6 +14,7 @@ use cis_core::wire::{StateMsg, TubeMsg};
 use cis_planner::audit::AuditLayer;
 use cis_planner::cli::RobustArgs;
 use cis_planner::closed_loop::ControllerConfig;
+use cis_planner::decider::{BrakingSettings, Decider};
 use cis_planner::SolverKind;
 use cis_transport::{services, Receiver};
 use clap::Parser;
@@ -54,6 +55,13 @@ pub struct Args {
     /// restarted process starts a new sequence that subscribers accept).
     #[arg(long)]
     pub publisher_id: Option<u32>,
+    /// The braking check's dead time from the decision to full
+    /// deceleration, s, in [0, 2].
+    #[arg(long, value_name = "S", default_value_t = cis_core::braking::DEFAULT_DELAY_S)]
+    pub brake_delay: f64,
+    /// The share of the (estimated) friction the brakes use, in (0, 1].
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    pub brake_fraction: f64,
     #[command(flatten)]
     pub robust: RobustArgs,
 }
@@ -94,6 +102,20 @@ fn run(args: &Args) -> Result<(), String> {
     };
     // Every option is checked before the audit file is touched.
     let robust = args.robust.options()?;
+    let braking = BrakingSettings {
+        delay_s: args.brake_delay,
+        deceleration_fraction: args.brake_fraction,
+        ..BrakingSettings::default()
+    };
+    cis_core::braking::BrakingModel::new(0.8, args.brake_fraction, args.brake_delay).map_err(
+        |e| {
+            let flag = match e.name {
+                "delay_s" => "--brake-delay",
+                _ => "--brake-fraction",
+            };
+            format!("{flag} {}: {}", e.value, e.why)
+        },
+    )?;
     if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
@@ -124,15 +146,15 @@ fn run(args: &Args) -> Result<(), String> {
         .with(audit_layer)
         .init();
 
-    // The one place the controller is built from the options (the campaign too).
-    let controller = ControllerConfig {
+    // The one place the controller is built from the options (the campaign
+    // too): one per candidate side.
+    let config = ControllerConfig {
         four_wheel: args.four_wheel,
         solver: args.solver,
         deadline,
         robust,
-    }
-    .build()
-    .map_err(|e| e.to_string())?;
+    };
+    let controller = Decider::new(|| config.build(), braking).map_err(|e| e.to_string())?;
 
     let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =

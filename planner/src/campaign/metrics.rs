@@ -33,6 +33,9 @@ pub struct CommandCounts {
     /// Soft-constrained recovery commands (the car outside the tube, or no feasible plan).
     #[serde(default)]
     pub recovery: u64,
+    /// Braking-only commands (the decision layer's `brake`).
+    #[serde(default)]
+    pub brake: u64,
     pub brake_requests: u64,
 }
 

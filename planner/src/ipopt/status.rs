@@ -83,3 +83,22 @@ impl std::fmt::Display for SolveStatus {
         f.write_str(text.as_deref().unwrap_or("unknown"))
     }
 }
+
+impl From<SolveStatus> for cis_core::wire::PlanStatus {
+    /// The solver-independent outcome (the SQP's ends are reported in
+    /// these terms too).
+    fn from(status: SolveStatus) -> Self {
+        use cis_core::wire::PlanStatus as P;
+        match status {
+            SolveStatus::Succeeded
+            | SolveStatus::SolvedToAcceptableLevel
+            | SolveStatus::FeasiblePointFound => P::Converged,
+            SolveStatus::InfeasibleProblemDetected => P::Infeasible,
+            SolveStatus::DeadlineExceeded => P::DeadlineExceeded,
+            SolveStatus::MaximumIterationsExceeded | SolveStatus::MaximumCpuTimeExceeded => {
+                P::IterationLimit
+            }
+            _ => P::SolverFailed,
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! The decision layer with the real SQP (IPOPT behind it) and verifier:
+//! brake, steer into the lower peak, keep a change under way, and the
+//! flagged fallback when no candidate is feasible.
+
+use cis_core::road::{generate, LaneChangeSide, RoadSpec};
+use cis_core::wire::{
+    CandidateSide, CandidateTube, CommandKind, DecisionKind, Header, ObstacleTrack, TubeMsg,
+};
+use cis_core::VehicleParams;
+use cis_planner::closed_loop::ControllerConfig;
+use cis_planner::decider::{BrakingSettings, Decider};
+use cis_planner::RobustOptions;
+
+fn decider() -> Decider {
+    // The seed problem's exact optimum (as `cis plan --robust off`).
+    let config = ControllerConfig {
+        robust: RobustOptions::OFF,
+        ..ControllerConfig::default()
+    };
+    Decider::new(|| config.build(), BrakingSettings::default()).unwrap()
+}
+
+fn message(obstacle_m: f64, sides: &[LaneChangeSide]) -> (TubeMsg, cis_core::StateVector) {
+    let params = VehicleParams::default();
+    let tube = |side| {
+        let spec = RoadSpec {
+            side,
+            obstacle_m,
+            ..RoadSpec::default()
+        };
+        generate(&spec, &params).unwrap()
+    };
+    let candidates: Vec<CandidateTube> = sides
+        .iter()
+        .map(|&side| CandidateTube {
+            side: match side {
+                LaneChangeSide::Outside => CandidateSide::Outside,
+                LaneChangeSide::Inside => CandidateSide::Inside,
+            },
+            tube: tube(side).tube,
+        })
+        .collect();
+    let first = tube(sides[0]);
+    let message = TubeMsg {
+        header: Header {
+            version: cis_core::wire::WIRE_VERSION,
+            sequence: 0,
+            publisher_id: 1,
+            stamp_ns: 0,
+        },
+        tube: first.tube,
+        obstacle_present: true,
+        cycle: 0,
+        candidates,
+        obstacle: Some(ObstacleTrack {
+            distance_m: obstacle_m,
+            speed_m_s: 0.0,
+        }),
+    };
+    (message, first.initial_state)
+}
+
+#[test]
+fn a_far_obstacle_is_braked_for_without_a_lane_change() {
+    let mut decider = decider();
+    let (message, state) = message(100.0, &[LaneChangeSide::Outside, LaneChangeSide::Inside]);
+    let decided = decider.cycle(0, &state, &message);
+    assert_eq!(decided.record.decision, DecisionKind::Brake);
+    assert_eq!(decided.command.kind, CommandKind::Brake);
+    assert!(decided.command.brake_request);
+    assert_eq!(decided.command.rates, [0.0, 0.0]);
+    // 100 - 2.46 m to the bumper, 85.05 m needed at 35 m/s, mu 0.8, 0.2 s.
+    let margin = decided.record.braking_margin_m.unwrap();
+    assert!((margin - (100.0 - 2.46 - 85.046)).abs() < 0.01, "{margin}");
+    assert!(decided.record.candidates.is_empty(), "nothing solved");
+}
+
+#[test]
+fn the_lower_peak_wins_and_the_change_is_kept() {
+    let mut decider = decider();
+    let (message, state) = message(55.0, &[LaneChangeSide::Inside, LaneChangeSide::Outside]);
+    let decided = decider.cycle(0, &state, &message);
+    assert_eq!(decided.record.decision, DecisionKind::Steer);
+    assert_eq!(decided.record.side, Some(CandidateSide::Outside));
+    assert_eq!(decided.command.kind, CommandKind::Plan);
+    assert!(!decided.command.brake_request);
+    let peaks: Vec<(CandidateSide, Option<f64>, bool)> = decided
+        .record
+        .candidates
+        .iter()
+        .map(|c| (c.side, c.peak_slip_deg, c.verified))
+        .collect();
+    println!("candidates: {peaks:?}");
+    let peak = |side| peaks.iter().find(|p| p.0 == side).unwrap().1.unwrap();
+    // The README's results: outside 2.534 deg, inside 3.621 deg.
+    assert!((peak(CandidateSide::Outside) - 2.534).abs() < 0.01);
+    assert!((peak(CandidateSide::Inside) - 3.621).abs() < 0.01);
+    let plan = decided.command.plan.as_ref().unwrap();
+    assert!(plan.verdict.feasible);
+    // Under way outside, it stays outside next cycle.
+    let next = decider.predict_next_interval(0, &state, &decided.command.rates);
+    let again = decider.cycle(
+        1,
+        &next,
+        &TubeMsg {
+            cycle: 1,
+            ..message
+        },
+    );
+    assert_eq!(again.record.side, Some(CandidateSide::Outside));
+    assert_eq!(decider.under_way(), Some(CandidateSide::Outside));
+}
+
+#[test]
+fn only_the_inside_lane_is_offered() {
+    let mut decider = decider();
+    let (message, state) = message(55.0, &[LaneChangeSide::Inside]);
+    let decided = decider.cycle(0, &state, &message);
+    assert_eq!(decided.record.decision, DecisionKind::Steer);
+    assert_eq!(decided.record.side, Some(CandidateSide::Inside));
+}
+
+#[test]
+fn no_feasible_candidate_brakes_fully_and_is_flagged() {
+    let mut decider = decider();
+    let (message, state) = message(12.0, &[LaneChangeSide::Outside, LaneChangeSide::Inside]);
+    let decided = decider.cycle(0, &state, &message);
+    assert_eq!(decided.record.decision, DecisionKind::NoneFeasible);
+    assert!(decided.command.brake_request);
+    assert!(
+        matches!(
+            decided.command.kind,
+            CommandKind::Recovery | CommandKind::Fallback
+        ),
+        "{:?}",
+        decided.command.kind
+    );
+    assert!(decided.record.candidates.iter().all(|c| !c.verified));
+    // No lane at all: the same flagged braking.
+    let mut decider = self::decider();
+    let empty = TubeMsg {
+        candidates: Vec::new(),
+        ..message
+    };
+    let decided = decider.cycle(0, &state, &empty);
+    assert_eq!(decided.record.decision, DecisionKind::NoneFeasible);
+    assert_eq!(decided.command.kind, CommandKind::Fallback);
+    assert!(decided.command.brake_request);
+}
