@@ -523,6 +523,7 @@ fn check_traffic(traffic: &Traffic, names: &TrafficNames) -> Result<(), Scenario
             "m/s",
         )?;
         range(name("length_m"), v.length_m, VEHICLE_LENGTH_RANGE_M, "m")?;
+        range(name("appears_s"), v.appears_s, APPEARS_RANGE_S, "s")?;
         if !traffic.lanes.contains(&v.lane) {
             return Err(ScenarioError::VehicleLane {
                 name: name("lane"),

@@ -30,12 +30,12 @@ impl Side {
     }
 }
 
-/// `LANE:POSITION_M:SPEED_M_S[:LENGTH_M]`, e.g. `outside:-20:40`.
+/// `LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]`, e.g. `outside:-20:40`.
 fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
     let parts: Vec<&str> = text.split(':').collect();
-    if !(3..=4).contains(&parts.len()) {
+    if !(3..=5).contains(&parts.len()) {
         return Err(format!(
-            "`{text}`: expected LANE:POSITION_M:SPEED_M_S[:LENGTH_M]"
+            "`{text}`: expected LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]"
         ));
     }
     let lane = Side::from_str(parts[0], true)
@@ -51,8 +51,12 @@ fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
         position_m: number(1, "position")?,
         speed_m_s: number(2, "speed")?,
         length_m: match parts.len() {
-            4 => number(3, "length")?,
+            4.. => number(3, "length")?,
             _ => perception_stub::traffic::DEFAULT_VEHICLE_LENGTH_M,
+        },
+        appears_s: match parts.len() {
+            5 => number(4, "appearance time")?,
+            _ => 0.0,
         },
     })
 }
@@ -91,9 +95,10 @@ struct Args {
     /// The obstacle's constant speed along the host lane, m/s, in [0, 70].
     #[arg(long, value_name = "M/S", default_value_t = 0.0)]
     obstacle_speed: f64,
-    /// Another vehicle, `LANE:POSITION_M:SPEED_M_S[:LENGTH_M]`: its centre's
-    /// arc length from the car's start at time 0 (negative: behind), its
-    /// constant speed; repeatable.
+    /// Another vehicle, `LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]`:
+    /// its centre's arc length from the car's start at time 0 (negative:
+    /// behind), its constant speed, length, and when perception first sees
+    /// it; repeatable.
     #[arg(long, value_name = "SPEC", value_parser = parse_vehicle)]
     vehicle: Vec<OtherVehicle>,
     /// Lane width, m, in [2.5, 10].

@@ -34,6 +34,10 @@ pub struct OtherVehicle {
     pub speed_m_s: f64,
     #[serde(default = "default_length")]
     pub length_m: f64,
+    /// When perception first sees it, s (a vehicle emerging from
+    /// occlusion; 0: from the start). It moves all along.
+    #[serde(default)]
+    pub appears_s: f64,
 }
 
 fn default_length() -> f64 {
@@ -111,7 +115,7 @@ pub fn cuts(traffic: &Traffic, side: LaneChangeSide, t_s: f64, margin_m: f64) ->
     traffic
         .vehicles
         .iter()
-        .filter(|v| v.lane == side)
+        .filter(|v| v.lane == side && t_s + 1e-9 >= v.appears_s)
         .map(|v| {
             let (now, then) = (v.position_at(t_s), v.position_at(t_s + HORIZON_S));
             let half = v.length_m / 2.0;
@@ -308,6 +312,7 @@ mod tests {
             position_m: 0.0,
             speed_m_s: 35.0,
             length_m: 4.6,
+            appears_s: 0.0,
         };
         let (tubes, dropped) = candidates(
             &spec(),
@@ -331,6 +336,7 @@ mod tests {
             position_m: -60.0,
             speed_m_s: 20.0,
             length_m: 4.6,
+            appears_s: 0.0,
         };
         let blocked = cuts(
             &three_lanes(vec![behind]),

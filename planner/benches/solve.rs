@@ -38,6 +38,10 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
     let base = PlannerOptions::default();
+    if std::env::var_os("CIS_BENCH_DECISION_ONLY").is_some() {
+        decision_latency(samples);
+        return;
+    }
     scenario_list(&base, samples);
     if std::env::var_os("CIS_BENCH_SCENARIOS_ONLY").is_some() {
         return;
@@ -230,6 +234,90 @@ fn scenario_list(base: &PlannerOptions, samples: usize) {
             &mut times_ms,
             &mut iterations,
             peak,
+        );
+    }
+}
+
+/// The decision's latency (issue 15): from the first tube with the
+/// obstacle to the first command, with the outside and inside candidates
+/// solved cold and verified in parallel (the planner process's defaults:
+/// robust planning, the 80 ms real-time deadline), a fresh decider each
+/// sample. The wire hop around it is not included (tens of microseconds).
+fn decision_latency(samples: usize) {
+    use cis_core::road::LaneChangeSide;
+    use cis_core::wire::{CandidateSide, CandidateTube, Header, ObstacleTrack, TubeMsg};
+    use cis_planner::closed_loop::ControllerConfig;
+    use cis_planner::decider::{BrakingSettings, Decider};
+    let config = ControllerConfig {
+        deadline: Some(std::time::Duration::from_millis(80)),
+        ..ControllerConfig::default()
+    };
+    for obstacle_m in [55.0, 65.0] {
+        let mut times_ms = Vec::new();
+        let mut decided = String::new();
+        for _ in 0..samples {
+            let tube = |side| {
+                let spec = RoadSpec {
+                    side,
+                    obstacle_m,
+                    ..RoadSpec::default()
+                };
+                generate(&spec, &PlannerOptions::default().params).expect("seed variant")
+            };
+            let outside = tube(LaneChangeSide::Outside);
+            let message = TubeMsg {
+                header: Header {
+                    version: cis_core::wire::WIRE_VERSION,
+                    sequence: 0,
+                    publisher_id: 1,
+                    stamp_ns: 0,
+                },
+                tube: outside.tube.clone(),
+                obstacle_present: true,
+                cycle: 0,
+                candidates: vec![
+                    CandidateTube {
+                        side: CandidateSide::Outside,
+                        tube: outside.tube,
+                    },
+                    CandidateTube {
+                        side: CandidateSide::Inside,
+                        tube: tube(LaneChangeSide::Inside).tube,
+                    },
+                ],
+                obstacle: Some(ObstacleTrack {
+                    distance_m: obstacle_m,
+                    speed_m_s: 0.0,
+                }),
+            };
+            let mut decider =
+                Decider::new(|| config.build(), BrakingSettings::default()).expect("decider");
+            let started = Instant::now();
+            let result = decider.cycle(0, &outside.initial_state, &message);
+            times_ms.push(started.elapsed().as_secs_f64() * 1e3);
+            decided = format!(
+                "{:?} {:?}; {}",
+                result.record.decision,
+                result.record.side,
+                result
+                    .record
+                    .candidates
+                    .iter()
+                    .map(|c| format!(
+                        "{:?} {:?} {:?} deg {} it",
+                        c.side, c.status, c.peak_slip_deg, c.iterations
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        let n = times_ms.len();
+        let (median, p99) = (
+            percentile(&mut times_ms, 0.5),
+            percentile(&mut times_ms, 0.99),
+        );
+        println!(
+            "decision, obstacle {obstacle_m} m, outside + inside in parallel n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  ({decided})"
         );
     }
 }

@@ -173,6 +173,12 @@ pub struct AuditSummary {
     pub malformed_lines: usize,
     /// Per stage and per hop, milliseconds.
     pub stages_ms: BTreeMap<String, Percentiles>,
+    /// Cycles per decision (`steer` with its side: `steer outside`).
+    pub decisions: BTreeMap<String, u64>,
+    /// Changes of the steered side between steering cycles.
+    pub side_switches: u64,
+    /// Cycles decided `none_feasible` or without fresh input (flagged).
+    pub flagged_cycles: u64,
     pub kinds: BTreeMap<String, usize>,
 }
 
@@ -204,7 +210,11 @@ pub fn summarise(text: &str) -> AuditSummary {
         malformed_lines: 0,
         stages_ms: BTreeMap::new(),
         kinds: BTreeMap::new(),
+        decisions: BTreeMap::new(),
+        side_switches: 0,
+        flagged_cycles: 0,
     };
+    let mut last_side: Option<String> = None;
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
         let Ok(Value::Object(record)) = serde_json::from_str::<Value>(line) else {
             summary.malformed_lines += 1;
@@ -216,6 +226,24 @@ pub fn summarise(text: &str) -> AuditSummary {
         }
         if let Some(kind) = record.get("kind").and_then(Value::as_str) {
             *summary.kinds.entry(kind.to_owned()).or_default() += 1;
+        }
+        if let Some(decision) = record.get("decision").and_then(Value::as_str) {
+            let side = record.get("side").and_then(Value::as_str);
+            let name = match side {
+                Some(side) => format!("{decision} {side}"),
+                None => decision.to_owned(),
+            };
+            *summary.decisions.entry(name).or_default() += 1;
+            if ["none_feasible", "no_input"].contains(&decision) {
+                summary.flagged_cycles += 1;
+            }
+            if decision == "steer" {
+                let side = side.map(str::to_owned);
+                if last_side.is_some() && last_side != side {
+                    summary.side_switches += 1;
+                }
+                last_side = side;
+            }
         }
         for key in REPORTED {
             if let Some(ns) = record.get(key).and_then(Value::as_f64) {
@@ -249,6 +277,20 @@ impl std::fmt::Display for AuditSummary {
         )?;
         let kinds: Vec<String> = self.kinds.iter().map(|(k, n)| format!("{k} {n}")).collect();
         writeln!(f, "commands: {}", kinds.join(", "))?;
+        if !self.decisions.is_empty() {
+            let decisions: Vec<String> = self
+                .decisions
+                .iter()
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect();
+            writeln!(
+                f,
+                "decisions: {}; side switches {}; flagged cycles {}",
+                decisions.join(", "),
+                self.side_switches,
+                self.flagged_cycles
+            )?;
+        }
         writeln!(
             f,
             "{:<18} {:>6} {:>10} {:>10} {:>10} {:>10}",
@@ -343,5 +385,26 @@ mod tests {
         );
         assert_eq!(summary.stages_ms["cycle"].max, 2.0);
         assert_eq!(summary.stages_ms["cycle"].p50, 1.0);
+    }
+
+    #[test]
+    fn report_counts_decisions_and_side_switches() {
+        let lines = [
+            r#"{"decision":"cruise","kind":"cruise"}"#,
+            r#"{"decision":"steer","side":"outside","kind":"plan"}"#,
+            r#"{"decision":"steer","side":"outside","kind":"shifted"}"#,
+            r#"{"decision":"none_feasible","side":"inside","kind":"recovery"}"#,
+            r#"{"decision":"steer","side":"inside","kind":"plan"}"#,
+        ];
+        let summary = summarise(&lines.join("\n"));
+        assert_eq!(summary.decisions["steer outside"], 2);
+        assert_eq!(summary.decisions["steer inside"], 1);
+        assert_eq!(summary.decisions["none_feasible inside"], 1);
+        assert_eq!((summary.side_switches, summary.flagged_cycles), (1, 1));
+        let text = summary.to_string();
+        assert!(
+            text.contains("decisions: cruise 1, none_feasible inside 1, steer inside 1, steer outside 2; side switches 1; flagged cycles 1"),
+            "{text}"
+        );
     }
 }

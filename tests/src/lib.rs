@@ -209,12 +209,13 @@ impl Processes {
 }
 
 /// Every audit line commands a verified plan, the previous plan shifted,
-/// the flagged fallback or cruise: never an unverified plan.
+/// the flagged fallback, a recovery, braking or cruise: never an
+/// unverified plan.
 pub fn assert_only_verified_plans<'a>(lines: impl IntoIterator<Item = &'a serde_json::Value>) {
     for line in lines {
         let kind = line["kind"].as_str().unwrap_or_default();
         assert!(
-            ["plan", "shifted", "fallback", "cruise", "recovery"].contains(&kind),
+            ["plan", "shifted", "fallback", "cruise", "recovery", "brake"].contains(&kind),
             "{line}"
         );
         if kind == "plan" {
