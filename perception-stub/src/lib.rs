@@ -681,4 +681,76 @@ mod tests {
         );
         std::fs::remove_dir_all(dir).ok();
     }
+
+    #[test]
+    fn traffic_from_a_scenario_file_and_its_errors() {
+        let dir = std::env::temp_dir().join(format!("cis-traffic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("traffic.toml");
+        std::fs::write(
+            &path,
+            "obstacle_speed_m_s = 5.0\n[road]\nlanes = [\"inside\", \"outside\"]\n[[vehicle]]\nlane = \"outside\"\nposition_m = 0.0\nspeed_m_s = 35.0\n",
+        )
+        .unwrap();
+        let scenario = read_scenario(&path).unwrap();
+        assert_eq!(
+            scenario.road.lanes,
+            Some(vec![
+                cis_core::road::LaneChangeSide::Inside,
+                cis_core::road::LaneChangeSide::Outside
+            ])
+        );
+        assert_eq!(scenario.vehicle.len(), 1);
+        assert_eq!(
+            scenario.vehicle[0].length_m,
+            traffic::DEFAULT_VEHICLE_LENGTH_M
+        );
+        let traffic = Traffic {
+            lanes: scenario.road.lanes.clone().unwrap(),
+            obstacle_speed_m_s: scenario.obstacle_speed_m_s.unwrap(),
+            vehicles: scenario.vehicle.clone(),
+        };
+        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.0)
+            .unwrap()
+            .with_traffic(traffic.clone(), &TrafficNames::default())
+            .unwrap();
+        // The car alongside drops the outside lane; the obstacle moves 5 m/s.
+        let seen = schedule.perceived(1.0, 10);
+        let sides: Vec<_> = seen.candidates.iter().map(|c| c.side).collect();
+        assert_eq!(sides, [wire::CandidateSide::Inside]);
+        assert_eq!(seen.dropped_candidates, 1);
+        let track = seen.obstacle.unwrap();
+        assert!(
+            (track.distance_m - (55.0 + 5.0 - 35.0)).abs() < 1e-9,
+            "{track:?}"
+        );
+        assert_eq!(*seen.tube, seen.candidates[0].tube);
+        // Errors name the user's input.
+        let names = TrafficNames {
+            vehicles: "scenario file t.toml: vehicle".into(),
+            ..TrafficNames::default()
+        };
+        let mut fast = traffic.clone();
+        fast.vehicles[0].speed_m_s = 90.0;
+        let text = TubeSchedule::new(&RoadSpec::default(), 0.0)
+            .unwrap()
+            .with_traffic(fast, &names)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            text.contains("scenario file t.toml: vehicle 1 speed_m_s") && text.contains("90"),
+            "{text}"
+        );
+        let one_lane = Traffic {
+            lanes: vec![cis_core::road::LaneChangeSide::Inside],
+            ..traffic
+        };
+        let text = TubeSchedule::new(&RoadSpec::default(), 0.0)
+            .unwrap()
+            .with_traffic(one_lane, &TrafficNames::default())
+            .unwrap_err()
+            .to_string();
+        assert!(text.contains("--vehicle 1 lane"), "{text}");
+        std::fs::remove_dir_all(dir).ok();
+    }
 }

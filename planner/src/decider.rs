@@ -211,7 +211,14 @@ impl Decider {
         tube: Option<&DrivableTube>,
     ) -> SteeringRates {
         let rates = self.leading().stale_input_rates(cycle, state, tube);
-        if self.followed.is_some() && state.is_none() {
+        // Any steering but the followed plan's made it forget that plan.
+        let kept = self.followed.is_some_and(|side| {
+            self.controllers[index(side)]
+                .1
+                .shifted_rates(cycle)
+                .is_some()
+        });
+        if !kept {
             self.followed = None;
         }
         rates
