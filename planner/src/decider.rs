@@ -85,7 +85,14 @@ pub struct Decider {
     followed: Option<CandidateSide>,
     /// The last verified peak per side (a shifted plan's).
     last_peak_deg: [Option<f64>; 3],
+    /// The cycle's solve deadline, if any.
+    deadline: Option<Duration>,
 }
+
+/// With a change under way, the other candidates' share of the deadline:
+/// they matter only if the lane under way fails, and the command waits for
+/// every candidate (an infeasible one otherwise runs to the deadline).
+const OTHER_CANDIDATES_DEADLINE_SHARE: u32 = 4;
 
 fn index(side: CandidateSide) -> usize {
     SIDES.iter().position(|s| *s == side).unwrap_or(0)
@@ -111,6 +118,7 @@ impl Decider {
             under_way: None,
             followed: None,
             last_peak_deg: [None; 3],
+            deadline: None,
         })
     }
 
@@ -164,8 +172,23 @@ impl Decider {
     }
 
     pub fn set_deadline(&mut self, deadline: Option<Duration>) {
+        self.deadline = deadline;
         for (_, c) in &mut self.controllers {
             c.set_deadline(deadline);
+        }
+    }
+
+    /// Each side's deadline this cycle: the whole one for the lane under
+    /// way (or for all before a change begins), a share for the others.
+    fn apply_deadlines(&mut self) {
+        let Some(full) = self.deadline else { return };
+        let under_way = self.under_way;
+        for (side, c) in &mut self.controllers {
+            let share = match under_way {
+                Some(u) if u != *side => full / OTHER_CANDIDATES_DEADLINE_SHARE,
+                _ => full,
+            };
+            c.set_deadline(Some(share));
         }
     }
 
@@ -277,6 +300,7 @@ impl Decider {
             self.braking_latched = true;
             return self.brake(cycle, margin);
         }
+        self.apply_deadlines();
         let solved = self.solve_candidates(cycle, state, &message.candidates);
         let reports: Vec<CandidateReport> =
             solved.iter().map(|(s, d)| self.report(*s, d)).collect();
