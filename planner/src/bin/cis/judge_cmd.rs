@@ -89,6 +89,7 @@ fn judged(args: &JudgeArgs) -> Result<(bool, String), String> {
         fallback: count("fallback"),
         cruise: count("cruise"),
         recovery: count("recovery"),
+        brake: count("brake"),
         brake_requests: report.brake_requests,
     };
     let scenario = campaign_scenario()?;
