@@ -5,12 +5,15 @@
 //! Keys: `cis/<vehicle-id>/<topic>` carry the `postcard` bytes of the wire
 //! types (encoding `application/octet-stream;postcard/cis/<topic>/v<N>`);
 //! `cis/<vehicle-id>/json/<topic>` carries the same message as JSON
-//! (`application/json`) for clients in other languages.
+//! (`application/json`) for clients in other languages, and
+//! `cis/<vehicle-id>/schema/<topic>` answers a `get` with that JSON form's
+//! JSON Schema (`schema`).
 
 pub mod attachment;
 pub mod config;
 pub mod cycles;
 pub mod record;
+pub mod schema;
 
 use cis_core::wire::WIRE_VERSION;
 use zenoh::bytes::Encoding;
@@ -30,6 +33,11 @@ pub const TOPICS: [&str; 6] = [
 /// `cis/<vehicle>/<topic>`.
 pub fn key(vehicle_id: &str, topic: &str) -> String {
     format!("cis/{vehicle_id}/{topic}")
+}
+
+/// `cis/<vehicle>/schema/<topic>`: the queryable of the topic's JSON Schema.
+pub fn schema_key(vehicle_id: &str, topic: &str) -> String {
+    format!("cis/{vehicle_id}/schema/{topic}")
 }
 
 /// `cis/<vehicle>/json/<topic>`.

@@ -172,6 +172,8 @@ fn run(args: &Args) -> Result<(), String> {
         reverse_publisher,
     )?;
 
+    let _schemas = cis_bridge::schema::serve(&session, &args.vehicle_id)?;
+
     let node = cis_transport::create_node("bridge").map_err(|e| e.to_string())?;
     let lanes: Vec<Box<dyn Lane>> = vec![
         lane::<StateMsg>(

@@ -1,7 +1,8 @@
 //! MCAP recording of what a remote subscriber receives: one channel per
-//! topic with JSON messages (the wire types' serde fields) and a JSON schema,
-//! plus a derived `slip` channel (position and front/rear slip angles from
-//! each state) so that Foxglove can plot the trajectory and the slips.
+//! topic with JSON messages (the wire types' serde fields) and the topic's
+//! JSON Schema (`crate::schema`), plus a derived `slip` channel (position
+//! and front/rear slip angles from each state) so that Foxglove can plot the
+//! trajectory and the slips.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -11,7 +12,8 @@ use std::path::Path;
 use cis_core::model::slip_angles_rad;
 use cis_core::wire::StateMsg;
 use cis_core::VehicleParams;
-use serde_json::json;
+
+use crate::schema;
 
 pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
@@ -20,8 +22,18 @@ pub struct Recorder {
     vehicle_id: String,
 }
 
-fn schema(title: &str) -> Vec<u8> {
-    json!({ "$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object" }).to_string().into_bytes()
+/// One sample of the derived `slip` channel, from one state.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, schemars::JsonSchema)]
+pub struct SlipSample {
+    /// Simulated time since the start, s.
+    pub t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Front and rear tire slip angles, deg.
+    pub alpha_f_deg: f64,
+    pub alpha_r_deg: f64,
+    /// Front steering angle, deg.
+    pub delta_f_deg: f64,
 }
 
 impl Recorder {
@@ -44,12 +56,14 @@ impl Recorder {
         if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
+        let schema = schema::topic_schema(topic)
+            .ok_or_else(|| format!("mcap: no schema for topic {topic:?}"))?;
         let schema_id = self
             .writer
             .add_schema(
                 &format!("cis.{topic}"),
                 "jsonschema",
-                &schema(&format!("cis.{topic}")),
+                schema::file_text(&schema).as_bytes(),
             )
             .map_err(|e| format!("mcap schema: {e}"))?;
         let id = self
@@ -91,15 +105,21 @@ impl Recorder {
         let value = serde_json::to_value(state).map_err(|e| e.to_string())?;
         self.record("state", &value, state.header.stamp_ns, received_ns)?;
         let [alpha_f, alpha_r] = slip_angles_rad(&VehicleParams::default(), &state.state);
-        let slip = json!({
-            "t_s": state.sim_time_ns as f64 * 1e-9,
-            "x_m": state.state[0],
-            "y_m": state.state[1],
-            "alpha_f_deg": alpha_f.to_degrees(),
-            "alpha_r_deg": alpha_r.to_degrees(),
-            "delta_f_deg": state.state[6].to_degrees(),
-        });
-        self.record("slip", &slip, state.header.stamp_ns, received_ns)
+        let slip = SlipSample {
+            t_s: state.sim_time_ns as f64 * 1e-9,
+            x_m: state.state[0],
+            y_m: state.state[1],
+            alpha_f_deg: alpha_f.to_degrees(),
+            alpha_r_deg: alpha_r.to_degrees(),
+            delta_f_deg: state.state[6].to_degrees(),
+        };
+        let slip = serde_json::to_value(slip).map_err(|e| e.to_string())?;
+        self.record(
+            schema::SLIP_CHANNEL,
+            &slip,
+            state.header.stamp_ns,
+            received_ns,
+        )
     }
 
     pub fn finish(mut self) -> Result<(), String> {

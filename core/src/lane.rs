@@ -12,6 +12,7 @@ use crate::state::{StateVector, NX, PSI, U, V, X, Y};
 // tagged enums.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum LaneCentre {
     /// Arc about `centre_m` with radius `radius_m`, driven clockwise (a right
     /// turn) or counter-clockwise.

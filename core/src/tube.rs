@@ -18,6 +18,7 @@ pub const DEFAULT_MAX_QUADRANGLES: usize = 4096;
 
 /// A drivable tube for the CG (already squeezed by the car's half width).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct DrivableTube {
     pub left: Vec<Point>,
     pub right: Vec<Point>,

@@ -20,6 +20,7 @@ pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
 
 /// Carried by every message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Header {
     pub version: u16,
     /// Per-publisher sequence number, starting at 0, +1 per message.
@@ -32,6 +33,7 @@ pub struct Header {
 
 /// The plant state, published by `vehicle-sim` at 100 Hz.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct StateMsg {
     pub header: Header,
     /// Simulated time since the start, ns.
@@ -53,6 +55,7 @@ pub struct StateMsg {
 
 /// The drivable tube, published by `perception-stub` at 10 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct TubeMsg {
     pub header: Header,
     pub tube: DrivableTube,
@@ -65,6 +68,7 @@ pub struct TubeMsg {
 /// Where a command came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum CommandKind {
     /// The first interval of a plan verified this cycle.
     Plan,
@@ -83,6 +87,7 @@ pub enum CommandKind {
 
 /// Steering command, published by `planner` once per 100 ms cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CommandMsg {
     pub header: Header,
     /// Sequence and stamp of the state the command was computed from.
@@ -96,6 +101,7 @@ pub struct CommandMsg {
 
 /// A verified plan, published by `planner` with each command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PlanMsg {
     pub header: Header,
     pub source_state_sequence: u64,
@@ -113,6 +119,7 @@ pub struct PlanMsg {
 
 /// One planning cycle's latency audit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct AuditRecord {
     pub header: Header,
     pub cycle: u64,

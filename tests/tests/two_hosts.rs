@@ -112,6 +112,16 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     for message in mcap::MessageStream::new(&bytes).expect("a valid MCAP file") {
         let message = message.expect("a valid MCAP message");
         assert_eq!(message.channel.message_encoding, "json");
+        // Each channel declares its topic's committed JSON Schema.
+        let topic = message.channel.topic.rsplit('/').next().unwrap();
+        let schema = message.channel.schema.as_ref().expect("a channel schema");
+        assert_eq!(schema.encoding, "jsonschema", "{topic}");
+        let committed = std::fs::read(format!(
+            "{}/../deploy/schemas/{topic}.schema.json",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .expect("a committed schema of the channel's topic");
+        assert_eq!(*schema.data, committed, "{topic}");
         let value: serde_json::Value = serde_json::from_slice(&message.data).expect("JSON message");
         if message.channel.topic.ends_with("/slip") {
             assert!(
