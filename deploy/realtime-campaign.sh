@@ -71,9 +71,9 @@ for run in range(runs):
     d = os.path.join(out, f"run-{run}")
     rows = [json.loads(l) for l in open(os.path.join(d, "audit.jsonl")) if l.strip()]
     run_misses = sum(1 for r in rows if r.get("deadline_met") is False)
-    run_warm = [r["solve_ns"] / 1e6 for r in rows if r.get("warm_started") and "solve_ns" in r]
+    run_warm = [r["solve_ns"] / 1e6 for r in rows if r.get("warm_started") and r.get("solve_ns") is not None]
     warm += run_warm
-    cold += [r["solve_ns"] / 1e6 for r in rows if r.get("warm_started") is False and "solve_ns" in r]
+    cold += [r["solve_ns"] / 1e6 for r in rows if r.get("warm_started") is False and r.get("solve_ns") is not None]
     cycle_ms += [r["cycle_ns"] / 1e6 for r in rows if "cycle_ns" in r]
     exit_code = open(os.path.join(d, "sim-exit")).read().strip()
     verdict = "inside" if exit_code == "0" else f"NOT inside (exit {exit_code})"

@@ -12,7 +12,7 @@ use crate::state::{StateVector, SteeringRates};
 use crate::tube::DrivableTube;
 
 /// Version of the wire format; bumped on every incompatible change.
-pub const WIRE_VERSION: u16 = 2;
+pub const WIRE_VERSION: u16 = 3;
 
 /// Largest encoded message accepted, bytes (a tube of the default maximum
 /// quadrangles is about 130 KiB).
@@ -117,7 +117,10 @@ pub struct PlanMsg {
     pub solve_ns: u64,
 }
 
-/// One planning cycle's latency audit.
+/// One planning cycle's latency audit: published on `cis/audit` and, as
+/// JSON, the planner's audit file (`audit.jsonl`), one record per line.
+/// Version 3 carried the audit file's fields onto the wire (one type for
+/// both) and made a stage the cycle did not run `None` (JSON `null`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct AuditRecord {
@@ -125,20 +128,26 @@ pub struct AuditRecord {
     pub cycle: u64,
     pub state_sequence: u64,
     pub kind: CommandKind,
+    /// The solver's status, or why no solve ran (e.g. `stale_input`).
     pub solve_status: String,
     pub iterations: u32,
-    /// Stage durations, ns.
-    pub take_ns: u64,
-    pub build_ns: u64,
-    pub solve_ns: u64,
-    pub verify_ns: u64,
-    pub publish_ns: u64,
+    /// The solve started from the previous plan; `None` when none ran.
+    pub warm_started: Option<bool>,
+    /// The verifier accepted the solve's plan; `None` when none was verified.
+    pub feasible: Option<bool>,
+    /// Stage durations, ns; `None` for a stage the cycle did not run.
+    pub take_ns: Option<u64>,
+    pub build_ns: Option<u64>,
+    pub solve_ns: Option<u64>,
+    pub verify_ns: Option<u64>,
+    pub publish_ns: Option<u64>,
     pub cycle_ns: u64,
     /// State stamped in the sim -> taken by the planner, ns.
     pub state_to_take_ns: u64,
     /// State stamped in the sim -> command published, ns.
     pub state_to_command_ns: u64,
-    pub deadline_ns: u64,
+    /// The solve's time budget, ns; `None` without one.
+    pub deadline_ns: Option<u64>,
     pub deadline_met: bool,
     /// Input messages dropped for going backwards or repeating, so far.
     pub dropped_stale_sequences: u64,
@@ -146,6 +155,14 @@ pub struct AuditRecord {
     pub rejected_messages: u64,
     /// The previous command's publish -> apply latency reported by the sim, ns.
     pub command_to_apply_ns: Option<u64>,
+    /// Cycles between the state and the command it gives (0 in lockstep).
+    pub planned_ahead: u64,
+    /// The model planned with (estimated online unless `--estimate off`):
+    /// tire-road friction per axle, yaw inertia, steering actuator lag.
+    pub model_mu_front: f64,
+    pub model_mu_rear: f64,
+    pub model_yaw_inertia_kg_m2: f64,
+    pub model_actuator_lag_ms: f64,
 }
 
 /// Why bytes are not a valid message.
@@ -429,19 +446,26 @@ mod tests {
             kind: CommandKind::Fallback,
             solve_status: "x".into(),
             iterations: 0,
-            take_ns: 1,
-            build_ns: 2,
-            solve_ns: 3,
-            verify_ns: 4,
-            publish_ns: 5,
+            warm_started: None,
+            feasible: None,
+            take_ns: Some(1),
+            build_ns: None,
+            solve_ns: None,
+            verify_ns: None,
+            publish_ns: Some(5),
             cycle_ns: 6,
             state_to_take_ns: 7,
             state_to_command_ns: 8,
-            deadline_ns: 9,
+            deadline_ns: Some(9),
             deadline_met: true,
             dropped_stale_sequences: 0,
             rejected_messages: 0,
             command_to_apply_ns: Some(3),
+            planned_ahead: 1,
+            model_mu_front: 0.8,
+            model_mu_rear: 0.8,
+            model_yaw_inertia_kg_m2: 2500.0,
+            model_actuator_lag_ms: 0.0,
         };
         assert_eq!(decode::<AuditRecord>(&encode(&audit)).unwrap(), audit);
     }

@@ -1,13 +1,17 @@
 //! The per-cycle latency audit: a `tracing` layer that times the spans of
 //! each planning cycle (`cycle` with children `take`, `build`, `solve`,
-//! `verify`, `publish`) and, when a cycle closes, writes one JSON line with
-//! every stage's duration and the cycle's recorded fields; and the report
-//! over such a file (p50, p90, p99, max per stage and per hop).
+//! `verify`, `publish`) and, when a cycle closes, hands over every stage's
+//! duration and the cycle's recorded fields; the audit file's line, which
+//! is the JSON form of the wire's [`AuditRecord`] (one type on the bus, on
+//! Zenoh and in the file); and the report over such a file (p50, p90, p99,
+//! max per stage and per hop).
 
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+
+use cis_core::wire::AuditRecord;
 
 use serde_json::{Map, Value};
 use tracing::field::{Field, Visit};
@@ -54,26 +58,32 @@ impl Visit for FieldVisitor<'_> {
     }
 }
 
-/// The layer. Each closed cycle becomes one JSON object, written as a line
-/// to the sink and kept as the latest record for publication.
+/// The layer. Each closed cycle becomes one map of its fields, its
+/// `cycle_ns` and each stage's `<stage>_ns` (null if the stage did not
+/// run), kept as the latest for the planner to publish and write.
 pub struct AuditLayer {
-    sink: Mutex<Box<dyn Write + Send>>,
     latest: Arc<Mutex<Option<Map<String, Value>>>>,
 }
 
 impl AuditLayer {
-    /// A layer writing JSON lines to `sink`; the handle yields each closed
-    /// cycle's record once.
-    pub fn new(sink: Box<dyn Write + Send>) -> (Self, AuditHandle) {
+    /// The layer; the handle yields each closed cycle's fields once.
+    pub fn new() -> (Self, AuditHandle) {
         let latest = Arc::new(Mutex::new(None));
         (
             Self {
-                sink: Mutex::new(sink),
                 latest: latest.clone(),
             },
             AuditHandle { latest },
         )
     }
+}
+
+/// Writes `record` as one line of the audit file and flushes it, so that
+/// readers of a running planner's file see every finished cycle.
+pub fn write_line(sink: &mut dyn Write, record: &AuditRecord) -> std::io::Result<()> {
+    serde_json::to_writer(&mut *sink, record)?;
+    sink.write_all(b"\n")?;
+    sink.flush()
 }
 
 /// Takes the latest closed cycle's record.
@@ -128,11 +138,6 @@ impl<S: Subscriber + for<'a> LookupSpan<'a>> Layer<S> for AuditLayer {
                     ns.map(Value::from).unwrap_or(Value::Null),
                 );
             }
-            if let Ok(mut sink) = self.sink.lock() {
-                // A full disk must not stop the planner; the loss shows as a missing line.
-                let _ =
-                    writeln!(sink, "{}", Value::Object(record.clone())).and_then(|_| sink.flush());
-            }
             if let Ok(mut latest) = self.latest.lock() {
                 *latest = Some(record);
             }
@@ -176,18 +181,21 @@ pub struct AuditSummary {
     pub kinds: BTreeMap<String, usize>,
 }
 
-/// The quantities the report covers: stage durations and transport hops.
-pub const REPORTED: [&str; 9] = [
-    "take_ns",
-    "build_ns",
-    "solve_ns",
-    "verify_ns",
-    "publish_ns",
-    "cycle_ns",
-    "state_to_take_ns",
-    "state_to_command_ns",
-    "command_to_apply_ns",
-];
+/// The quantities the report covers, by name: stage durations and
+/// transport hops of one record, ns (`None`: the cycle did not have it).
+fn reported(record: &AuditRecord) -> [(&'static str, Option<u64>); 9] {
+    [
+        ("take", record.take_ns),
+        ("build", record.build_ns),
+        ("solve", record.solve_ns),
+        ("verify", record.verify_ns),
+        ("publish", record.publish_ns),
+        ("cycle", Some(record.cycle_ns)),
+        ("state_to_take", Some(record.state_to_take_ns)),
+        ("state_to_command", Some(record.state_to_command_ns)),
+        ("command_to_apply", record.command_to_apply_ns),
+    ]
+}
 
 /// Nearest-rank percentile of sorted, non-empty values (the stack's one
 /// definition, `cis_core::stats`).
@@ -195,7 +203,8 @@ fn rank(sorted: &[f64], q: f64) -> f64 {
     cis_core::stats::nearest_rank(sorted, q).unwrap_or(f64::NAN)
 }
 
-/// Reads JSON lines (one per cycle) and summarises them.
+/// Reads JSON lines (one [`AuditRecord`] per cycle) and summarises them; a
+/// line that is not a record counts as malformed.
 pub fn summarise(text: &str) -> AuditSummary {
     let mut values: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut summary = AuditSummary {
@@ -206,23 +215,25 @@ pub fn summarise(text: &str) -> AuditSummary {
         kinds: BTreeMap::new(),
     };
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let Ok(Value::Object(record)) = serde_json::from_str::<Value>(line) else {
+        let Ok(record) = serde_json::from_str::<AuditRecord>(line) else {
             summary.malformed_lines += 1;
             continue;
         };
         summary.cycles += 1;
-        if record.get("deadline_met") == Some(&Value::Bool(false)) {
+        if !record.deadline_met {
             summary.deadline_misses += 1;
         }
-        if let Some(kind) = record.get("kind").and_then(Value::as_str) {
-            *summary.kinds.entry(kind.to_owned()).or_default() += 1;
-        }
-        for key in REPORTED {
-            if let Some(ns) = record.get(key).and_then(Value::as_f64) {
+        let kind = serde_json::to_value(record.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        *summary.kinds.entry(kind).or_default() += 1;
+        for (key, ns) in reported(&record) {
+            if let Some(ns) = ns {
                 values
-                    .entry(key.trim_end_matches("_ns").to_owned())
+                    .entry(key.to_owned())
                     .or_default()
-                    .push(ns * 1e-6);
+                    .push(ns as f64 * 1e-6);
             }
         }
     }
@@ -268,31 +279,23 @@ impl std::fmt::Display for AuditSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cis_core::wire::{CommandKind, Header, WIRE_VERSION};
     use tracing_subscriber::layer::SubscriberExt;
 
-    #[derive(Clone, Default)]
-    struct Buffer(Arc<Mutex<Vec<u8>>>);
-
-    impl Write for Buffer {
-        fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
-            self.0.lock().unwrap().extend_from_slice(data);
-            Ok(data.len())
-        }
-        fn flush(&mut self) -> std::io::Result<()> {
-            Ok(())
-        }
-    }
-
     #[test]
-    fn one_line_per_cycle_with_every_stage() {
-        let buffer = Buffer::default();
-        let (layer, handle) = AuditLayer::new(Box::new(buffer.clone()));
+    fn each_cycle_yields_every_stage_and_null_for_one_it_skipped() {
+        let (layer, handle) = AuditLayer::new();
         let subscriber = tracing_subscriber::registry().with(layer);
+        let mut records = Vec::new();
         tracing::subscriber::with_default(subscriber, || {
             for cycle in 0..3u64 {
                 let span = tracing::info_span!("cycle", cycle, kind = tracing::field::Empty);
-                let _entered = span.enter();
-                for stage in ["take", "build", "solve", "verify", "publish"] {
+                let entered = span.enter();
+                for stage in STAGES {
+                    // The last cycle plans nothing: no build, solve, verify.
+                    if cycle == 2 && ["build", "solve", "verify"].contains(&stage) {
+                        continue;
+                    }
                     let _s = match stage {
                         "take" => tracing::info_span!("take"),
                         "build" => tracing::info_span!("build"),
@@ -304,44 +307,101 @@ mod tests {
                     std::thread::sleep(std::time::Duration::from_micros(50));
                 }
                 span.record("kind", "plan");
+                drop(entered);
+                drop(span);
+                records.push(handle.take().expect("the closed cycle's record"));
             }
         });
-        let text = String::from_utf8(buffer.0.lock().unwrap().clone()).unwrap();
-        assert_eq!(text.lines().count(), 3);
-        for (i, line) in text.lines().enumerate() {
-            let v: Value = serde_json::from_str(line).unwrap();
+        assert!(handle.take().is_none(), "each record is taken once");
+        for (i, v) in records.iter().enumerate() {
             assert_eq!(v["cycle"], i as u64);
             assert_eq!(v["kind"], "plan");
-            assert_eq!(v["iterations"], 12);
             for stage in STAGES {
-                assert!(
-                    v[format!("{stage}_ns")].as_u64().unwrap() >= 50_000,
-                    "{stage} in {line}"
-                );
+                let ns = &v[&format!("{stage}_ns")];
+                if i == 2 && ["build", "solve", "verify"].contains(&stage) {
+                    assert!(ns.is_null(), "{stage} skipped: {ns}");
+                } else {
+                    assert!(ns.as_u64().unwrap() >= 50_000, "{stage} in {v:?}");
+                }
             }
-            assert!(v["cycle_ns"].as_u64().unwrap() >= 250_000);
+            assert!(v["cycle_ns"].as_u64().unwrap() >= 100_000);
         }
-        assert!(handle.take().is_some());
-        assert!(handle.take().is_none());
-        let summary = summarise(&text);
-        assert_eq!(summary.cycles, 3);
-        assert_eq!(summary.stages_ms["solve"].count, 3);
-        assert_eq!(summary.kinds["plan"], 3);
+        assert_eq!(records[0]["iterations"], 12);
+    }
+
+    fn record(cycle: u64, deadline_met: bool, solve_ns: Option<u64>) -> AuditRecord {
+        AuditRecord {
+            header: Header {
+                version: WIRE_VERSION,
+                sequence: cycle,
+                publisher_id: 1,
+                stamp_ns: 0,
+            },
+            cycle,
+            state_sequence: cycle * 10,
+            kind: if solve_ns.is_some() {
+                CommandKind::Plan
+            } else {
+                CommandKind::Fallback
+            },
+            solve_status: "succeeded".into(),
+            iterations: 6,
+            warm_started: solve_ns.map(|_| cycle > 0),
+            feasible: solve_ns.map(|_| true),
+            take_ns: Some(1_000),
+            build_ns: solve_ns.map(|_| 1_000),
+            solve_ns,
+            verify_ns: solve_ns.map(|_| 1_000),
+            publish_ns: Some(1_000),
+            cycle_ns: (cycle + 1) * 1_000_000,
+            state_to_take_ns: 1_000,
+            state_to_command_ns: 2_000,
+            deadline_ns: None,
+            deadline_met,
+            dropped_stale_sequences: 0,
+            rejected_messages: 0,
+            command_to_apply_ns: None,
+            planned_ahead: 0,
+            model_mu_front: 0.8,
+            model_mu_rear: 0.8,
+            model_yaw_inertia_kg_m2: 2500.0,
+            model_actuator_lag_ms: 0.0,
+        }
     }
 
     #[test]
-    fn report_counts_misses_and_bad_lines() {
-        let text = "{\"deadline_met\":false,\"cycle_ns\":2000000}\nnot json\n{\"deadline_met\":true,\"cycle_ns\":1000000}\n";
-        let summary = summarise(text);
+    fn report_counts_misses_bad_lines_and_skips_null_stages() {
+        let mut file = Vec::new();
+        write_line(&mut file, &record(1, false, None)).unwrap();
+        file.extend_from_slice(b"not json\n{\"cycle\": 3}\n");
+        write_line(&mut file, &record(0, true, Some(5_000_000))).unwrap();
+        let text = String::from_utf8(file).unwrap();
+        let summary = summarise(&text);
         assert_eq!(
             (
                 summary.cycles,
                 summary.deadline_misses,
                 summary.malformed_lines
             ),
-            (2, 1, 1)
+            (2, 1, 2)
         );
         assert_eq!(summary.stages_ms["cycle"].max, 2.0);
         assert_eq!(summary.stages_ms["cycle"].p50, 1.0);
+        assert_eq!(summary.stages_ms["solve"].count, 1, "the null one skipped");
+        assert_eq!(summary.kinds["fallback"], 1);
+        assert_eq!(summary.kinds["plan"], 1);
+    }
+
+    #[test]
+    fn an_audit_line_is_the_wire_records_json() {
+        let mut line = Vec::new();
+        let original = record(4, true, Some(3));
+        write_line(&mut line, &original).unwrap();
+        assert_eq!(line.last(), Some(&b'\n'));
+        let parsed: AuditRecord = serde_json::from_slice(&line).unwrap();
+        assert_eq!(parsed, original);
+        let value: Value = serde_json::from_slice(&line).unwrap();
+        assert!(value["command_to_apply_ns"].is_null());
+        assert_eq!(value["solve_status"], "succeeded");
     }
 }

@@ -89,7 +89,7 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
         assert_eq!(remote["cycle"], i as u64);
         assert_eq!(remote["cycle"], here["cycle"]);
         assert_eq!(remote["kind"], here["kind"]);
-        assert_eq!(remote["status"], here["status"]);
+        assert_eq!(remote["solve_status"], here["solve_status"]);
         assert_eq!(remote["cycle_ns"], here["cycle_ns"]);
         assert!(
             remote["planned_peak_slip_deg"].as_f64().is_some(),
@@ -186,6 +186,7 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
 
     let text = String::from_utf8_lossy(&output.stdout);
     let mut seen = std::collections::BTreeSet::new();
+    let mut mirrored_audits = Vec::new();
     for line in text.lines() {
         let mut fields = line.splitn(3, '\t');
         let (key, encoding, payload) = (
@@ -202,7 +203,10 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
         match topic.as_str() {
             "state" => assert_eq!(value["state"].as_array().unwrap().len(), 8),
             "plan" => assert_eq!(value["states"].as_array().unwrap().len(), 301),
-            "audit" => assert!(value["cycle_ns"].is_u64()),
+            "audit" => {
+                assert!(value["cycle_ns"].is_u64());
+                mirrored_audits.push(value.clone());
+            }
             "tube" => assert!(value["tube"]["left"].as_array().unwrap().len() > 10),
             "command" => assert_eq!(value["steering_rates_rad_s"].as_array().unwrap().len(), 2),
             other => panic!("unexpected key {other}"),
@@ -210,4 +214,17 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
         seen.insert(topic);
     }
     assert_eq!(seen.len(), 5, "every topic mirrored: {seen:?}");
+    // One type, one form: each mirrored audit is a line of the audit file.
+    let local: Vec<serde_json::Value> = processes
+        .read("audit.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("audit line is JSON"))
+        .collect();
+    assert!(!mirrored_audits.is_empty());
+    for audit in &mirrored_audits {
+        assert!(
+            local.contains(audit),
+            "the mirrored audit is not a line of audit.jsonl: {audit}"
+        );
+    }
 }

@@ -306,7 +306,7 @@ fn print_cycle(args: &Args, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>)
         let line = json!({
             "cycle": audit.cycle,
             "kind": audit.kind,
-            "status": audit.solve_status,
+            "solve_status": audit.solve_status,
             "iterations": audit.iterations,
             "planned_peak_slip_deg": planned_peak,
             "cycle_ms": audit.cycle_ns as f64 * 1e-6,

@@ -22,6 +22,15 @@ struct Target {
     deadline: Option<Duration>,
 }
 
+/// The model a cycle planned with, for its audit record.
+#[derive(Clone, Copy)]
+struct ModelUsed {
+    mu_front: f64,
+    mu_rear: f64,
+    yaw_inertia_kg_m2: f64,
+    actuator_lag_ms: f64,
+}
+
 /// One planning cycle (a control interval).
 const CYCLE: Duration = Duration::from_millis(100);
 
@@ -39,6 +48,8 @@ pub struct Loop {
     plans: Sender<PlanMsg>,
     audits: Sender<AuditRecord>,
     audit: AuditHandle,
+    /// The audit file: each cycle's record as a JSON line.
+    audit_lines: std::io::BufWriter<std::fs::File>,
     pending: Option<StateMsg>,
     tube: Option<TubeMsg>,
     last_answer: Option<CommandMsg>,
@@ -60,7 +71,7 @@ impl Loop {
         args: &Args,
         controller: MpcController,
         deadline: Option<Duration>,
-        audit: AuditHandle,
+        (audit, audit_lines): (AuditHandle, std::io::BufWriter<std::fs::File>),
     ) -> Result<Self, String> {
         let id = args.publisher_id.unwrap_or_else(std::process::id);
         Ok(Self {
@@ -73,6 +84,7 @@ impl Loop {
             plans: Sender::new(node, services::PLAN, id).map_err(|e| e.to_string())?,
             audits: Sender::new(node, services::AUDIT, id).map_err(|e| e.to_string())?,
             audit,
+            audit_lines,
             pending: None,
             tube: None,
             last_answer: None,
@@ -216,6 +228,12 @@ impl Loop {
         let estimator = self.controller.estimator();
         let (friction, lag_s) = (estimator.friction(), estimator.lag_s());
         let yaw_inertia_kg_m2 = estimator.yaw_inertia_kg_m2();
+        let model = ModelUsed {
+            mu_front: friction[0],
+            mu_rear: friction[1],
+            yaw_inertia_kg_m2,
+            actuator_lag_ms: lag_s * 1e3,
+        };
         let span = tracing::info_span!(
             "cycle",
             cycle = state.cycle,
@@ -232,10 +250,10 @@ impl Loop {
             // Cycles between the state and the command it gives.
             planned_ahead = u64::from(!self.lockstep),
             // The model planned with (estimated online unless --estimate off).
-            model_mu_front = friction[0],
-            model_mu_rear = friction[1],
-            model_yaw_inertia_kg_m2 = yaw_inertia_kg_m2,
-            model_actuator_lag_ms = lag_s * 1e3,
+            model_mu_front = model.mu_front,
+            model_mu_rear = model.mu_rear,
+            model_yaw_inertia_kg_m2 = model.yaw_inertia_kg_m2,
+            model_actuator_lag_ms = model.actuator_lag_ms,
         );
         let entered = span.enter();
         let take = tracing::info_span!("take").entered();
@@ -345,7 +363,7 @@ impl Loop {
         drop(span);
         self.last_answer = Some(command);
         self.cycles += 1;
-        self.publish_audit(&state, &decision)
+        self.publish_audit(&state, &decision, model)
     }
 
     /// Which cycle this state's command is for, planned from which state,
@@ -421,16 +439,19 @@ impl Loop {
         Ok(command)
     }
 
-    /// Publishes the record the audit layer wrote for the cycle that just closed.
+    /// Publishes the cycle that just closed as its [`AuditRecord`] and
+    /// writes the same record to the audit file.
     fn publish_audit(
         &mut self,
         state: &StateMsg,
         decision: &cis_planner::mpc::CycleDecision,
+        model: ModelUsed,
     ) -> Result<(), String> {
-        let Some(record) = self.audit.take() else {
+        let Some(fields) = self.audit.take() else {
             return Ok(());
         };
-        let ns = |key: &str| record.get(key).and_then(Value::as_u64).unwrap_or(0);
+        let u64_of = |key: &str| fields.get(key).and_then(Value::as_u64);
+        let bool_of = |key: &str| fields.get(key).and_then(Value::as_bool);
         let message = AuditRecord {
             header: self.audits.next_header(),
             cycle: state.cycle,
@@ -438,23 +459,31 @@ impl Loop {
             kind: decision.kind,
             solve_status: decision.status.clone(),
             iterations: decision.iterations as u32,
-            take_ns: ns("take_ns"),
-            build_ns: ns("build_ns"),
-            solve_ns: ns("solve_ns"),
-            verify_ns: ns("verify_ns"),
-            publish_ns: ns("publish_ns"),
-            cycle_ns: ns("cycle_ns"),
-            state_to_take_ns: ns("state_to_take_ns"),
-            state_to_command_ns: ns("state_to_command_ns"),
-            deadline_ns: ns("deadline_ns"),
-            deadline_met: record
-                .get("deadline_met")
-                .and_then(Value::as_bool)
-                .unwrap_or(false),
+            warm_started: bool_of("warm_started"),
+            feasible: bool_of("feasible"),
+            take_ns: u64_of("take_ns"),
+            build_ns: u64_of("build_ns"),
+            solve_ns: u64_of("solve_ns"),
+            verify_ns: u64_of("verify_ns"),
+            publish_ns: u64_of("publish_ns"),
+            cycle_ns: u64_of("cycle_ns").unwrap_or(0),
+            state_to_take_ns: u64_of("state_to_take_ns").unwrap_or(0),
+            state_to_command_ns: u64_of("state_to_command_ns").unwrap_or(0),
+            deadline_ns: u64_of("deadline_ns").filter(|&ns| ns > 0),
+            deadline_met: bool_of("deadline_met").unwrap_or(false),
             dropped_stale_sequences: self.dropped,
             rejected_messages: self.rejected,
             command_to_apply_ns: state.command_latency_ns,
+            planned_ahead: u64_of("planned_ahead").unwrap_or(0),
+            model_mu_front: model.mu_front,
+            model_mu_rear: model.mu_rear,
+            model_yaw_inertia_kg_m2: model.yaw_inertia_kg_m2,
+            model_actuator_lag_ms: model.actuator_lag_ms,
         };
+        // A full disk must not stop the planner; the loss shows as a missing line.
+        if let Err(e) = cis_planner::audit::write_line(&mut self.audit_lines, &message) {
+            tracing::warn!(cycle = state.cycle, %e, "cannot write the audit line");
+        }
         self.audits
             .send(&message)
             .map(|_| ())

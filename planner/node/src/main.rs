@@ -109,7 +109,7 @@ fn run(args: &Args) -> Result<(), String> {
     let audit_file = file
         .try_clone()
         .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
-    let (audit_layer, audit) = AuditLayer::new(Box::new(std::io::BufWriter::new(file)));
+    let (audit_layer, audit) = AuditLayer::new();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // RUST_LOG filters the log only; the audit layer sees every cycle.
@@ -137,7 +137,8 @@ fn run(args: &Args) -> Result<(), String> {
     let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
-    let mut looper = cycle::Loop::new(&node, args, controller, deadline, audit)?;
+    let audit_lines = std::io::BufWriter::new(file);
+    let mut looper = cycle::Loop::new(&node, args, controller, deadline, (audit, audit_lines))?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
