@@ -12,6 +12,7 @@
 pub mod actuator;
 pub mod body;
 pub mod braking;
+pub mod duration;
 pub mod horizon;
 pub mod jitter;
 pub mod lane;

@@ -56,7 +56,8 @@ struct Args {
     obstacle: f64,
     /// Simulated time at which the obstacle appears, s, in [0, 120]
     /// (before: the plain road).
-    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds, default_value_t = 0.0)]
     obstacle_appears: f64,
     /// Perception jitter: sigma of each tube boundary's lateral offset, drawn
     /// afresh every cycle, m, in [0, 0.1] (0 = none).

@@ -23,12 +23,14 @@ pub struct RobustArgs {
     #[arg(long, value_name = "M", default_value_t = RobustOptions::CLOSED_LOOP.tube_margin_m)]
     pub tube_margin: f64,
     /// With --robust on: the time over which the back-off grows from 0, s, in [0, 3].
-    #[arg(long, value_name = "S", default_value_t = RobustOptions::CLOSED_LOOP.margin_growth_s)]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds, default_value_t = RobustOptions::CLOSED_LOOP.margin_growth_s)]
     pub margin_growth: f64,
     /// The steering actuator's lag (first-order time constant) that the
     /// prediction models, ms, in [0, 500]; 0 = the ideal actuator. Set it
     /// when the car's lag is known (with either --robust).
-    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, default_value_t = 0.0)]
     pub model_actuator_lag: f64,
     /// With --robust on: estimate each axle's grip and the actuator's lag
     /// online from the state stream, and plan with the estimates.

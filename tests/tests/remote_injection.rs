@@ -33,14 +33,9 @@ fn start_bridge(hosts: &NamespacePair, processes: &mut Processes, endpoint: &str
             "/../deploy/zenoh/bridge-acl.json5"
         ))
         .unwrap();
-        let config = template.replace("tcp/0.0.0.0:7447", endpoint).replace(
-            "interfaces: [\"eth0\"]",
-            &format!("interfaces: [\"{}\"]", hosts.veth_a),
-        );
-        assert!(
-            config.contains(&hosts.veth_a),
-            "the ACL template names the interface"
-        );
+        // Used as shipped but for the test's endpoint: no interface to name.
+        let config = template.replace("tcp/0.0.0.0:7447", endpoint);
+        assert!(config.contains(endpoint), "the ACL template's endpoint");
         let path = processes.dir.join("bridge-acl.json5");
         std::fs::write(&path, config).unwrap();
         bridge.arg("--zenoh-config").arg(&path);

@@ -34,6 +34,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "S",
+        value_parser = cis_core::duration::seconds,
         default_value_t = 3.0,
         allow_negative_numbers = true
     )]
@@ -96,7 +97,8 @@ pub struct Args {
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub cg_shift: Option<f64>,
     /// Steering-actuator lag (first-order time constant), ms, in [0, 500]; 0 = ideal.
-    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, allow_negative_numbers = true)]
     pub actuator_lag: Option<f64>,
     /// The actuator's rate limit, deg/s, each in [1, 360]: FRONT[,REAR]
     /// (default: the planner's 70 and 35).
@@ -119,7 +121,8 @@ pub struct Args {
     )]
     pub steering_bias: Vec<f64>,
     /// Age of the published state, ms, in [0, 1000], a multiple of 10.
-    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, allow_negative_numbers = true)]
     pub measurement_delay: Option<f64>,
     /// Seed of the measurement noise (sigmas in the plant file): publication
     /// k's noise is a function of (seed, k) alone.
@@ -129,6 +132,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "MS",
+        value_parser = cis_core::duration::millis,
         default_value_t = 200.0,
         allow_negative_numbers = true
     )]
@@ -138,6 +142,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "MS",
+        value_parser = cis_core::duration::millis,
         default_value_t = 50.0,
         allow_negative_numbers = true
     )]
@@ -156,6 +161,7 @@ pub struct Args {
     #[arg(
         long,
         value_name = "S",
+        value_parser = cis_core::duration::seconds,
         default_value_t = 10.0,
         allow_negative_numbers = true
     )]

@@ -17,6 +17,8 @@ struct Args {
     /// Bridge endpoint to connect to, e.g. tcp/10.0.0.1:7447.
     #[arg(long, value_name = "ENDPOINT")]
     connect: String,
+    /// Vehicle id: the second chunk of the keys (`cis/<id>/...`), as given
+    /// to that vehicle's `bridge --vehicle-id`.
     #[arg(long, default_value = "veh1")]
     vehicle_id: String,
     /// How many commands, one every 100 ms.

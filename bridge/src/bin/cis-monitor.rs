@@ -25,6 +25,8 @@ struct Args {
     /// Zenoh configuration (JSON5), e.g. deploy/zenoh/monitor.json5.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    /// Vehicle id: the second chunk of the keys (`cis/<id>/...`), as given
+    /// to that vehicle's `bridge --vehicle-id`.
     #[arg(long, default_value = "veh1")]
     vehicle_id: String,
     /// One JSON object per line instead of text.
@@ -44,10 +46,12 @@ struct Args {
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
     /// Give up (exit 3) if nothing at all arrived within this long, s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds)]
     give_up_after: Option<f64>,
     /// Stop when nothing arrived for this long (after the first sample), s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds)]
     idle_timeout: Option<f64>,
 }
 

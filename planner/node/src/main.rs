@@ -32,7 +32,8 @@ pub struct Args {
     #[arg(long)]
     pub lockstep: bool,
     /// Bound on each solve, ms (default 80 in real time, none in lockstep; 0 = none).
-    #[arg(long, value_name = "MS")]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis)]
     pub deadline: Option<f64>,
     /// Steer the rear axle too.
     #[arg(long)]
@@ -42,10 +43,12 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "sqp")]
     pub solver: SolverKind,
     /// A state older than this at the start of a cycle is stale: fall back, ms.
-    #[arg(long, value_name = "MS", default_value_t = 250.0)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, default_value_t = 250.0)]
     pub max_state_age: f64,
     /// A tube older than this is stale: fall back, ms.
-    #[arg(long, value_name = "MS", default_value_t = 500.0)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, default_value_t = 500.0)]
     pub max_tube_age: f64,
     /// The audit file: one JSON line per planning cycle.
     #[arg(long, value_name = "FILE", default_value = "out/audit.jsonl")]

@@ -45,7 +45,8 @@ pub struct CampaignArgs {
     #[arg(long, value_name = "FILE", requires = "only_run")]
     pub write_plant: Option<PathBuf>,
     /// Simulated time per run, s (as `vehicle-sim --run`).
-    #[arg(long, value_name = "S", default_value_t = 3.0)]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds, default_value_t = 3.0)]
     pub duration: f64,
     /// Steer the rear axle too (as `planner --four-wheel`).
     #[arg(long)]
@@ -54,7 +55,8 @@ pub struct CampaignArgs {
     #[arg(long, value_enum, default_value = "sqp")]
     pub solver: SolverKind,
     /// Bound on each solve, ms (as `planner --lockstep --deadline`; default none).
-    #[arg(long, value_name = "MS")]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis)]
     pub deadline: Option<f64>,
     #[command(flatten)]
     pub robust: RobustArgs,

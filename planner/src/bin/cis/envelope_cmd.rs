@@ -74,7 +74,8 @@ pub struct EnvelopeArgs {
     #[arg(long, value_name = "M/S", default_value_t = 1.0)]
     speed_step: f64,
     /// Dead time before the brakes reach full deceleration, s, in [0, 2].
-    #[arg(long, value_name = "S", default_value_t = DEFAULT_DELAY_S)]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds, default_value_t = DEFAULT_DELAY_S)]
     brake_delay: f64,
     /// Share of the planner's friction (mu g) the brakes use, in (0, 1].
     #[arg(long, value_name = "F", default_value_t = 1.0)]
