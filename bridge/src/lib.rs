@@ -12,6 +12,7 @@
 pub mod attachment;
 pub mod config;
 pub mod cycles;
+pub mod foxglove;
 pub mod record;
 pub mod schema;
 

@@ -2,7 +2,9 @@
 //! topic with JSON messages (the wire types' serde fields) and the topic's
 //! JSON Schema (`crate::schema`), plus a derived `slip` channel (position
 //! and front/rear slip angles from each state) so that Foxglove can plot the
-//! trajectory and the slips.
+//! trajectory and the slips, and Foxglove's well-known scene and transform
+//! channels (`crate::foxglove`) so that its 3D panel shows the tube, the
+//! plans, the path driven and the car.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -10,16 +12,18 @@ use std::io::BufWriter;
 use std::path::Path;
 
 use cis_core::model::slip_angles_rad;
-use cis_core::wire::StateMsg;
+use cis_core::wire::{PlanMsg, StateMsg, TubeMsg};
 use cis_core::VehicleParams;
 
-use crate::schema;
+use crate::{foxglove, schema};
 
 pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
     channels: BTreeMap<String, u16>,
     sequence: u32,
     vehicle_id: String,
+    /// The CG path driven so far, one point per cycle-start state.
+    path: Vec<(f64, f64)>,
 }
 
 /// One sample of the derived `slip` channel, from one state.
@@ -36,6 +40,10 @@ pub struct SlipSample {
     pub delta_f_deg: f64,
 }
 
+fn json_of<T: serde::Serialize>(value: &T) -> Result<serde_json::Value, String> {
+    serde_json::to_value(value).map_err(|e| format!("mcap: JSON of a message: {e}"))
+}
+
 impl Recorder {
     pub fn create(path: &Path, vehicle_id: &str) -> Result<Self, String> {
         let file =
@@ -49,6 +57,7 @@ impl Recorder {
             channels: BTreeMap::new(),
             sequence: 0,
             vehicle_id: vehicle_id.to_owned(),
+            path: Vec::new(),
         })
     }
 
@@ -61,7 +70,7 @@ impl Recorder {
         let schema_id = self
             .writer
             .add_schema(
-                &format!("cis.{topic}"),
+                &schema::schema_name(topic),
                 "jsonschema",
                 schema::file_text(&schema).as_bytes(),
             )
@@ -119,7 +128,32 @@ impl Recorder {
             &slip,
             state.header.stamp_ns,
             received_ns,
-        )
+        )?;
+        let stamp_ns = state.header.stamp_ns;
+        let tf = json_of(&foxglove::car_transform(state))?;
+        self.record(schema::TF_CHANNEL, &tf, stamp_ns, received_ns)?;
+        if state.cycle_start {
+            self.path.push((state.state[0], state.state[1]));
+            let scene = json_of(&foxglove::actual_scene(&self.path, stamp_ns))?;
+            self.record(schema::SCENE_CHANNEL, &scene, stamp_ns, received_ns)?;
+        }
+        Ok(())
+    }
+
+    /// Records a tube and its edges in the scene.
+    pub fn record_tube(&mut self, tube: &TubeMsg, received_ns: u64) -> Result<(), String> {
+        let stamp_ns = tube.header.stamp_ns;
+        self.record("tube", &json_of(tube)?, stamp_ns, received_ns)?;
+        let scene = json_of(&foxglove::tube_scene(tube))?;
+        self.record(schema::SCENE_CHANNEL, &scene, stamp_ns, received_ns)
+    }
+
+    /// Records a plan and its predicted path in the scene.
+    pub fn record_plan(&mut self, plan: &PlanMsg, received_ns: u64) -> Result<(), String> {
+        let stamp_ns = plan.header.stamp_ns;
+        self.record("plan", &json_of(plan)?, stamp_ns, received_ns)?;
+        let scene = json_of(&foxglove::plan_scene(plan))?;
+        self.record(schema::SCENE_CHANNEL, &scene, stamp_ns, received_ns)
     }
 
     pub fn finish(mut self) -> Result<(), String> {

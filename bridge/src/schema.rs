@@ -19,8 +19,21 @@ use crate::record::SlipSample;
 pub const REGENERATE: &str =
     "cargo run --release -p bridge --bin cis-schemas -- --write deploy/schemas";
 
-/// The recorder's derived channel: in MCAP recordings only, not on Zenoh.
+/// The recorder's derived channels, in MCAP recordings only (not on
+/// Zenoh): the slips, the Foxglove scene and the car's transform.
 pub const SLIP_CHANNEL: &str = "slip";
+pub const SCENE_CHANNEL: &str = "scene";
+pub const TF_CHANNEL: &str = "tf";
+
+/// The MCAP schema name of a channel: Foxglove's well-known names for the
+/// scene and the transform (Foxglove recognises them by name), `cis.<topic>` otherwise.
+pub fn schema_name(topic: &str) -> String {
+    match topic {
+        SCENE_CHANNEL => "foxglove.SceneUpdate".into(),
+        TF_CHANNEL => "foxglove.FrameTransform".into(),
+        _ => format!("cis.{topic}"),
+    }
+}
 
 /// The schema of `T` as serialised (what a subscriber reads), with an
 /// `$id` naming the topic and the wire version.
@@ -49,16 +62,18 @@ pub fn topic_schema(topic: &str) -> Option<Value> {
         "plan" => schema_of::<PlanMsg>(topic),
         "audit" => schema_of::<AuditRecord>(topic),
         SLIP_CHANNEL => schema_of::<SlipSample>(topic),
+        SCENE_CHANNEL => schema_of::<crate::foxglove::SceneUpdate>(topic),
+        TF_CHANNEL => schema_of::<crate::foxglove::FrameTransform>(topic),
         _ => return None,
     })
 }
 
-/// Every schema, by file name stem: the Zenoh topics, then `slip`.
+/// Every schema, by file name stem: the Zenoh topics, then the recorder's.
 pub fn all() -> Vec<(&'static str, Value)> {
     crate::TOPICS
         .iter()
         .copied()
-        .chain([SLIP_CHANNEL])
+        .chain([SLIP_CHANNEL, SCENE_CHANNEL, TF_CHANNEL])
         .map(|topic| {
             let schema = topic_schema(topic).expect("every listed topic has a schema");
             (topic, schema)

@@ -109,9 +109,13 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     // messages that parse, one plan and one audit per cycle.
     let bytes = std::fs::read(processes.dir.join("run.mcap")).expect("the monitor wrote run.mcap");
     let mut per_channel = std::collections::BTreeMap::<String, usize>::new();
+    // The Foxglove scene: entities by id, and the first tube drawn against the first tube recorded.
+    let mut scene_entities = std::collections::BTreeMap::<String, usize>::new();
+    let (mut first_tube_left, mut first_scene_left) = (None, None);
     for message in mcap::MessageStream::new(&bytes).expect("a valid MCAP file") {
         let message = message.expect("a valid MCAP message");
         assert_eq!(message.channel.message_encoding, "json");
+        let value: serde_json::Value = serde_json::from_slice(&message.data).expect("JSON message");
         // Each channel declares its topic's committed JSON Schema.
         let topic = message.channel.topic.rsplit('/').next().unwrap();
         let schema = message.channel.schema.as_ref().expect("a channel schema");
@@ -122,7 +126,31 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
         ))
         .expect("a committed schema of the channel's topic");
         assert_eq!(*schema.data, committed, "{topic}");
-        let value: serde_json::Value = serde_json::from_slice(&message.data).expect("JSON message");
+        match topic {
+            "scene" => assert_eq!(schema.name, "foxglove.SceneUpdate"),
+            "tf" => assert_eq!(schema.name, "foxglove.FrameTransform"),
+            _ => assert_eq!(schema.name, format!("cis.{topic}")),
+        }
+        match topic {
+            "tube" if first_tube_left.is_none() => {
+                first_tube_left = Some(value["tube"]["left"].clone())
+            }
+            "scene" => {
+                let entity = &value["entities"][0];
+                let id = entity["id"].as_str().expect("entity id").to_owned();
+                if id == "tube" && first_scene_left.is_none() {
+                    let left: Vec<serde_json::Value> = entity["lines"][0]["points"]
+                        .as_array()
+                        .expect("points")
+                        .iter()
+                        .map(|p| serde_json::json!([p["x"], p["y"]]))
+                        .collect();
+                    first_scene_left = Some(serde_json::Value::from(left));
+                }
+                *scene_entities.entry(id).or_default() += 1;
+            }
+            _ => {}
+        }
         if message.channel.topic.ends_with("/slip") {
             assert!(
                 value["alpha_f_deg"].is_f64() && value["x_m"].is_f64(),
@@ -138,6 +166,21 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     assert_eq!(
         per_channel["/cis/veh7/slip"], per_channel["/cis/veh7/state"],
         "{per_channel:?}"
+    );
+    assert_eq!(
+        per_channel["/cis/veh7/tf"], per_channel["/cis/veh7/state"],
+        "one car transform per state: {per_channel:?}"
+    );
+    assert_eq!(scene_entities["planned"], 31, "{scene_entities:?}");
+    assert_eq!(
+        scene_entities["tube"], per_channel["/cis/veh7/tube"],
+        "{scene_entities:?}"
+    );
+    assert!(scene_entities["actual"] >= 31, "{scene_entities:?}");
+    assert!(first_tube_left.is_some());
+    assert_eq!(
+        first_scene_left, first_tube_left,
+        "the scene's left edge is the tube's"
     );
 }
 

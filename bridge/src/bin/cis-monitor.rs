@@ -217,14 +217,16 @@ fn run(args: &Args) -> Result<(), MonitorError> {
         };
         entry.record(&header, now_ns);
         let mut to_record: Option<serde_json::Value> = None;
+        // Tubes and plans are also drawn in the recording's scene.
+        let (mut tube_to_record, mut plan_to_record) = (None, None);
         let decoded = match topic.as_str() {
             "state" => wire::decode::<StateMsg>(&bytes).map(|m| latest_state = Some(m)),
             "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
-                to_record = serde_json::to_value(&m).ok();
                 if let Some(cycle) = pairing.plan(m.cycle, m.peak_slip_deg) {
                     cycles += 1;
                     print_cycle(args, &cycle);
                 }
+                plan_to_record = Some(m);
             }),
             "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
                 to_record = serde_json::to_value(&audit).ok();
@@ -234,14 +236,23 @@ fn run(args: &Args) -> Result<(), MonitorError> {
                     print_cycle(args, &cycle);
                 }
             }),
-            "tube" => wire::decode::<wire::TubeMsg>(&bytes)
-                .map(|m| to_record = serde_json::to_value(m).ok()),
+            "tube" => wire::decode::<wire::TubeMsg>(&bytes).map(|m| tube_to_record = Some(m)),
             _ => wire::decode::<wire::CommandMsg>(&bytes)
                 .map(|m| to_record = serde_json::to_value(m).ok()),
         };
         if let (Some(recorder), Ok(())) = (recorder.as_mut(), &decoded) {
             match (topic.as_str(), &latest_state, to_record) {
                 ("state", Some(state), _) => recorder.record_state(state, now_ns)?,
+                ("tube", _, _) => {
+                    if let Some(tube) = &tube_to_record {
+                        recorder.record_tube(tube, now_ns)?
+                    }
+                }
+                ("plan", _, _) => {
+                    if let Some(plan) = &plan_to_record {
+                        recorder.record_plan(plan, now_ns)?
+                    }
+                }
                 (_, _, Some(value)) => recorder.record(&topic, &value, header.stamp_ns, now_ns)?,
                 _ => {}
             }
