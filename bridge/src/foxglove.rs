@@ -2,9 +2,10 @@
 //! (`foxglove.SceneUpdate`: the tube's edges, the planned and the actual
 //! path as line strips) and the car's pose (`foxglove.FrameTransform`,
 //! `world` -> `car`), so that a recording opens in Foxglove's 3D panel with
-//! no set-up. Only the fields we fill are typed; the JSON Schemas declared
-//! with them are generated from these types (`crate::schema`), so they
-//! describe exactly what is written.
+//! no set-up. Every field Foxglove's schemas require is written; those we
+//! never fill are typed [`Unused`] and always empty. The JSON Schemas
+//! declared with them are generated from these types (`crate::schema`), so
+//! they describe exactly what is written.
 
 use cis_core::wire::{PlanMsg, StateMsg, TubeMsg};
 use schemars::JsonSchema;
@@ -14,6 +15,11 @@ use serde::Serialize;
 pub const WORLD_FRAME: &str = "world";
 /// The car's frame (its CG, x forward), child of the world frame.
 pub const CAR_FRAME: &str = "car";
+
+/// The element type of a list we always leave empty (arrows, cubes,
+/// deletions...): required by Foxglove's schemas, never filled here.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+pub struct Unused {}
 
 /// Foxglove's `time`: seconds and nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
@@ -99,6 +105,9 @@ pub struct LinePrimitive {
     pub scale_invariant: bool,
     pub points: Vec<Vector3>,
     pub color: Color,
+    /// Per-point colours (empty: `color` for all) and indices (empty: in order).
+    pub colors: Vec<Color>,
+    pub indices: Vec<u32>,
 }
 
 /// `foxglove.SceneEntity`: what one topic shows under one id.
@@ -110,12 +119,21 @@ pub struct SceneEntity {
     /// Zero: shown until replaced.
     pub lifetime: Time,
     pub frame_locked: bool,
+    pub metadata: Vec<Unused>,
+    pub arrows: Vec<Unused>,
+    pub cubes: Vec<Unused>,
+    pub spheres: Vec<Unused>,
+    pub cylinders: Vec<Unused>,
     pub lines: Vec<LinePrimitive>,
+    pub triangles: Vec<Unused>,
+    pub texts: Vec<Unused>,
+    pub models: Vec<Unused>,
 }
 
 /// `foxglove.SceneUpdate`.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct SceneUpdate {
+    pub deletions: Vec<Unused>,
     pub entities: Vec<SceneEntity>,
 }
 
@@ -140,18 +158,29 @@ fn line(points: impl IntoIterator<Item = (f64, f64)>, color: Color) -> LinePrimi
             .map(|(x, y)| Vector3 { x, y, z: 0.0 })
             .collect(),
         color,
+        colors: Vec::new(),
+        indices: Vec::new(),
     }
 }
 
 fn entity(id: &str, stamp_ns: u64, lines: Vec<LinePrimitive>) -> SceneUpdate {
     SceneUpdate {
+        deletions: Vec::new(),
         entities: vec![SceneEntity {
             timestamp: Time::from_ns(stamp_ns),
             frame_id: WORLD_FRAME.into(),
             id: id.into(),
             lifetime: Time { sec: 0, nsec: 0 },
             frame_locked: false,
+            metadata: Vec::new(),
+            arrows: Vec::new(),
+            cubes: Vec::new(),
+            spheres: Vec::new(),
+            cylinders: Vec::new(),
             lines,
+            triangles: Vec::new(),
+            texts: Vec::new(),
+            models: Vec::new(),
         }],
     }
 }
@@ -221,5 +250,47 @@ mod tests {
         assert!((q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1.0).abs() < 1e-12);
         assert!((q.z - q.w).abs() < 1e-12 && q.z > 0.0);
         assert_eq!(Time::from_ns(3_000_000_007), Time { sec: 3, nsec: 7 });
+    }
+
+    #[test]
+    fn every_field_foxglove_requires_is_written() {
+        let scene = serde_json::to_value(actual_scene(&[(0.0, 0.0), (1.0, 0.5)], 7)).unwrap();
+        let keys = |v: &serde_json::Value| {
+            let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        assert_eq!(keys(&scene), ["deletions", "entities"]);
+        let mut entity = vec![
+            "timestamp",
+            "frame_id",
+            "id",
+            "lifetime",
+            "frame_locked",
+            "metadata",
+            "arrows",
+            "cubes",
+            "spheres",
+            "cylinders",
+            "lines",
+            "triangles",
+            "texts",
+            "models",
+        ];
+        entity.sort();
+        assert_eq!(keys(&scene["entities"][0]), entity);
+        let mut line = vec![
+            "type",
+            "pose",
+            "thickness",
+            "scale_invariant",
+            "points",
+            "color",
+            "colors",
+            "indices",
+        ];
+        line.sort();
+        assert_eq!(keys(&scene["entities"][0]["lines"][0]), line);
+        assert_eq!(scene["entities"][0]["lines"][0]["points"][1]["y"], 0.5);
     }
 }
