@@ -21,6 +21,7 @@ pub const MAX_MESSAGE_BYTES: usize = 1024 * 1024;
 
 /// Carried by every message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Header {
     pub version: u16,
     /// Per-publisher sequence number, starting at 0, +1 per message.
@@ -33,6 +34,7 @@ pub struct Header {
 
 /// The plant state, published by `vehicle-sim` at 100 Hz.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct StateMsg {
     pub header: Header,
     /// Simulated time since the start, ns.
@@ -55,6 +57,7 @@ pub struct StateMsg {
 /// Which lane a candidate manoeuvre ends in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum CandidateSide {
     /// The neighbouring lane away from the curve's centre (left on a straight road).
     Outside,
@@ -76,6 +79,7 @@ impl CandidateSide {
 
 /// One candidate manoeuvre's drivable tube (its `target_lane` the lane of `side`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CandidateTube {
     pub side: CandidateSide,
     pub tube: DrivableTube,
@@ -83,6 +87,7 @@ pub struct CandidateTube {
 
 /// The obstacle in the host lane as perception tracks it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ObstacleTrack {
     /// From the car's CG to the obstacle's rear, along the host lane, m,
     /// at the state the tube was generated for.
@@ -96,6 +101,7 @@ pub const MAX_CANDIDATES: usize = 3;
 
 /// The drivable tubes, published by `perception-stub` at 10 Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct TubeMsg {
     pub header: Header,
     /// The single tube of a one-candidate consumer: the plain road before
@@ -117,6 +123,7 @@ pub struct TubeMsg {
 /// Where a command came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum CommandKind {
     /// The first interval of a plan verified this cycle.
     Plan,
@@ -140,6 +147,7 @@ pub enum CommandKind {
 /// IPOPT behind it). Added in version 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum PlanStatus {
     /// The solver converged (its plan may still fail the verifier).
     Converged,
@@ -161,6 +169,7 @@ pub enum PlanStatus {
 /// What the decision layer chose this cycle. Added in version 3.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum DecisionKind {
     /// No obstacle yet: keep cruising.
     Cruise,
@@ -178,6 +187,7 @@ pub enum DecisionKind {
 
 /// One candidate's solve this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CandidateReport {
     pub side: CandidateSide,
     pub status: PlanStatus,
@@ -192,6 +202,7 @@ pub struct CandidateReport {
 
 /// The cycle's decision and every candidate behind it. Added in version 3.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct DecisionRecord {
     pub decision: DecisionKind,
     /// The lane steered into (`steer`), or the least-violating plan's
@@ -239,6 +250,7 @@ impl DecisionRecord {
 
 /// Steering command, published by `planner` once per 100 ms cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CommandMsg {
     pub header: Header,
     /// Sequence and stamp of the state the command was computed from.
@@ -252,6 +264,7 @@ pub struct CommandMsg {
 
 /// A verified plan, published by `planner` with each command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PlanMsg {
     pub header: Header,
     pub source_state_sequence: u64,
@@ -269,27 +282,37 @@ pub struct PlanMsg {
     pub decision: DecisionRecord,
 }
 
-/// One planning cycle's latency audit.
+/// One planning cycle's latency audit: published on `cis/audit` and, as
+/// JSON, the planner's audit file (`audit.jsonl`), one record per line.
+/// Version 3 carried the audit file's fields onto the wire (one type for
+/// both) and made a stage the cycle did not run `None` (JSON `null`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct AuditRecord {
     pub header: Header,
     pub cycle: u64,
     pub state_sequence: u64,
     pub kind: CommandKind,
+    /// The solver's status, or why no solve ran (e.g. `stale_input`).
     pub solve_status: String,
     pub iterations: u32,
-    /// Stage durations, ns.
-    pub take_ns: u64,
-    pub build_ns: u64,
-    pub solve_ns: u64,
-    pub verify_ns: u64,
-    pub publish_ns: u64,
+    /// The solve started from the previous plan; `None` when none ran.
+    pub warm_started: Option<bool>,
+    /// The verifier accepted the solve's plan; `None` when none was verified.
+    pub feasible: Option<bool>,
+    /// Stage durations, ns; `None` for a stage the cycle did not run.
+    pub take_ns: Option<u64>,
+    pub build_ns: Option<u64>,
+    pub solve_ns: Option<u64>,
+    pub verify_ns: Option<u64>,
+    pub publish_ns: Option<u64>,
     pub cycle_ns: u64,
     /// State stamped in the sim -> taken by the planner, ns.
     pub state_to_take_ns: u64,
     /// State stamped in the sim -> command published, ns.
     pub state_to_command_ns: u64,
-    pub deadline_ns: u64,
+    /// The solve's time budget, ns; `None` without one.
+    pub deadline_ns: Option<u64>,
     pub deadline_met: bool,
     /// Input messages dropped for going backwards or repeating, so far.
     pub dropped_stale_sequences: u64,
@@ -299,6 +322,14 @@ pub struct AuditRecord {
     pub command_to_apply_ns: Option<u64>,
     /// The cycle's decision and its candidates. Added in version 3.
     pub decision: DecisionRecord,
+    /// Cycles between the state and the command it gives (0 in lockstep).
+    pub planned_ahead: u64,
+    /// The model planned with (estimated online unless `--estimate off`):
+    /// tire-road friction per axle, yaw inertia, steering actuator lag.
+    pub model_mu_front: f64,
+    pub model_mu_rear: f64,
+    pub model_yaw_inertia_kg_m2: f64,
+    pub model_actuator_lag_ms: f64,
 }
 
 /// Why bytes are not a valid message.
@@ -614,20 +645,27 @@ mod tests {
             kind: CommandKind::Fallback,
             solve_status: "x".into(),
             iterations: 0,
-            take_ns: 1,
-            build_ns: 2,
-            solve_ns: 3,
-            verify_ns: 4,
-            publish_ns: 5,
+            warm_started: None,
+            feasible: None,
+            take_ns: Some(1),
+            build_ns: None,
+            solve_ns: None,
+            verify_ns: None,
+            publish_ns: Some(5),
             cycle_ns: 6,
             state_to_take_ns: 7,
             state_to_command_ns: 8,
-            deadline_ns: 9,
+            deadline_ns: Some(9),
             deadline_met: true,
             dropped_stale_sequences: 0,
             rejected_messages: 0,
             command_to_apply_ns: Some(3),
             decision: DecisionRecord::cruise(),
+            planned_ahead: 1,
+            model_mu_front: 0.8,
+            model_mu_rear: 0.8,
+            model_yaw_inertia_kg_m2: 2500.0,
+            model_actuator_lag_ms: 0.0,
         };
         assert_eq!(decode::<AuditRecord>(&encode(&audit)).unwrap(), audit);
     }

@@ -207,10 +207,12 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
     // Braking avoids it when decided (100 - 2.46 m against 85.05 m);
     // the decision then holds (the sim keeps the speed, so the live margin
     // recorded each cycle shrinks).
-    let margin = run.audit[0]["braking_margin_m"].as_f64().unwrap();
+    let margin = run.audit[0]["decision"]["braking_margin_m"]
+        .as_f64()
+        .unwrap();
     assert!((margin - 12.49).abs() < 0.01, "{margin}");
     for line in &run.audit {
-        assert_eq!(line["decision"], "brake", "{line}");
+        assert_eq!(line["decision"]["decision"], "brake", "{line}");
         assert_eq!(line["kind"], "brake", "{line}");
     }
     assert!(run.plans.is_empty(), "no lane-change plan is published");
@@ -268,7 +270,7 @@ fn with_the_outside_lane_free_the_lower_peak_is_taken() {
         "1",
     );
     let first = &run.audit[0];
-    assert_eq!(first["decision"], "steer", "{}", run.context());
+    assert_eq!(first["decision"]["decision"], "steer", "{}", run.context());
     let outside = first["outside_peak_slip_deg"].as_f64().unwrap();
     let inside = first["inside_peak_slip_deg"].as_f64();
     println!("first cycle: outside {outside:.3} deg, inside {inside:?} deg");
@@ -276,10 +278,10 @@ fn with_the_outside_lane_free_the_lower_peak_is_taken() {
         Some(inside) if inside < outside => "inside",
         _ => "outside",
     };
-    assert_eq!(first["side"], expected, "{first}");
+    assert_eq!(first["decision"]["side"], expected, "{first}");
     assert_eq!(expected, "outside", "the outside change peaks lower here");
     assert!(
-        run.audit.iter().all(|l| l["side"] == "outside"),
+        run.audit.iter().all(|l| l["decision"]["side"] == "outside"),
         "no chattering: {:?}",
         run.decisions()
     );
@@ -318,7 +320,12 @@ fn both_neighbouring_lanes_blocked_brake_fully_and_flag_it() {
         "1",
     );
     for line in &run.audit {
-        assert_eq!(line["decision"], "none_feasible", "{}", run.context());
+        assert_eq!(
+            line["decision"]["decision"],
+            "none_feasible",
+            "{}",
+            run.context()
+        );
         assert!(
             ["fallback", "recovery"].contains(&line["kind"].as_str().unwrap()),
             "{line}"
@@ -366,10 +373,10 @@ fn a_car_closing_the_gap_mid_manoeuvre_gives_a_verified_switch_or_a_flagged_fall
         .filter(|l| l["cycle"].as_u64().unwrap() >= 10)
         .collect();
     for line in &after {
-        let decision = line["decision"].as_str().unwrap();
+        let decision = line["decision"]["decision"].as_str().unwrap();
         match decision {
             "steer" => {
-                assert_eq!(line["side"], "inside", "{line}");
+                assert_eq!(line["decision"]["side"], "inside", "{line}");
                 assert_eq!(line["kind"], "plan", "{line}");
             }
             "none_feasible" => {
@@ -381,7 +388,7 @@ fn a_car_closing_the_gap_mid_manoeuvre_gives_a_verified_switch_or_a_flagged_fall
             other => panic!("cycle {}: {other}", line["cycle"]),
         }
     }
-    let switched = after.iter().any(|l| l["decision"] == "steer");
+    let switched = after.iter().any(|l| l["decision"]["decision"] == "steer");
     println!(
         "after the car appears: {}",
         if switched {

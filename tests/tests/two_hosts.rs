@@ -89,7 +89,7 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
         assert_eq!(remote["cycle"], i as u64);
         assert_eq!(remote["cycle"], here["cycle"]);
         assert_eq!(remote["kind"], here["kind"]);
-        assert_eq!(remote["status"], here["status"]);
+        assert_eq!(remote["solve_status"], here["solve_status"]);
         assert_eq!(remote["cycle_ns"], here["cycle_ns"]);
         assert!(
             remote["planned_peak_slip_deg"].as_f64().is_some(),
@@ -109,10 +109,48 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     // messages that parse, one plan and one audit per cycle.
     let bytes = std::fs::read(processes.dir.join("run.mcap")).expect("the monitor wrote run.mcap");
     let mut per_channel = std::collections::BTreeMap::<String, usize>::new();
+    // The Foxglove scene: entities by id, and the first tube drawn against the first tube recorded.
+    let mut scene_entities = std::collections::BTreeMap::<String, usize>::new();
+    let (mut first_tube_left, mut first_scene_left) = (None, None);
     for message in mcap::MessageStream::new(&bytes).expect("a valid MCAP file") {
         let message = message.expect("a valid MCAP message");
         assert_eq!(message.channel.message_encoding, "json");
         let value: serde_json::Value = serde_json::from_slice(&message.data).expect("JSON message");
+        // Each channel declares its topic's committed JSON Schema.
+        let topic = message.channel.topic.rsplit('/').next().unwrap();
+        let schema = message.channel.schema.as_ref().expect("a channel schema");
+        assert_eq!(schema.encoding, "jsonschema", "{topic}");
+        let committed = std::fs::read(format!(
+            "{}/../deploy/schemas/{topic}.schema.json",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .expect("a committed schema of the channel's topic");
+        assert_eq!(*schema.data, committed, "{topic}");
+        match topic {
+            "scene" => assert_eq!(schema.name, "foxglove.SceneUpdate"),
+            "tf" => assert_eq!(schema.name, "foxglove.FrameTransform"),
+            _ => assert_eq!(schema.name, format!("cis.{topic}")),
+        }
+        match topic {
+            "tube" if first_tube_left.is_none() => {
+                first_tube_left = Some(value["tube"]["left"].clone())
+            }
+            "scene" => {
+                let entity = &value["entities"][0];
+                let id = entity["id"].as_str().expect("entity id").to_owned();
+                if id == "tube" && first_scene_left.is_none() {
+                    let left: Vec<serde_json::Value> = entity["lines"][0]["points"]
+                        .as_array()
+                        .expect("points")
+                        .iter()
+                        .map(|p| serde_json::json!([p["x"], p["y"]]))
+                        .collect();
+                    first_scene_left = Some(serde_json::Value::from(left));
+                }
+                *scene_entities.entry(id).or_default() += 1;
+            }
+            _ => {}
+        }
         if message.channel.topic.ends_with("/slip") {
             assert!(
                 value["alpha_f_deg"].is_f64() && value["x_m"].is_f64(),
@@ -128,6 +166,21 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     assert_eq!(
         per_channel["/cis/veh7/slip"], per_channel["/cis/veh7/state"],
         "{per_channel:?}"
+    );
+    assert_eq!(
+        per_channel["/cis/veh7/tf"], per_channel["/cis/veh7/state"],
+        "one car transform per state: {per_channel:?}"
+    );
+    assert_eq!(scene_entities["planned"], 31, "{scene_entities:?}");
+    assert_eq!(
+        scene_entities["tube"], per_channel["/cis/veh7/tube"],
+        "{scene_entities:?}"
+    );
+    assert!(scene_entities["actual"] >= 31, "{scene_entities:?}");
+    assert!(first_tube_left.is_some());
+    assert_eq!(
+        first_scene_left, first_tube_left,
+        "the scene's left edge is the tube's"
     );
 }
 
@@ -176,6 +229,7 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
 
     let text = String::from_utf8_lossy(&output.stdout);
     let mut seen = std::collections::BTreeSet::new();
+    let mut mirrored_audits = Vec::new();
     for line in text.lines() {
         let mut fields = line.splitn(3, '\t');
         let (key, encoding, payload) = (
@@ -192,7 +246,10 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
         match topic.as_str() {
             "state" => assert_eq!(value["state"].as_array().unwrap().len(), 8),
             "plan" => assert_eq!(value["states"].as_array().unwrap().len(), 301),
-            "audit" => assert!(value["cycle_ns"].is_u64()),
+            "audit" => {
+                assert!(value["cycle_ns"].is_u64());
+                mirrored_audits.push(value.clone());
+            }
             "tube" => assert!(value["tube"]["left"].as_array().unwrap().len() > 10),
             "command" => assert_eq!(value["steering_rates_rad_s"].as_array().unwrap().len(), 2),
             other => panic!("unexpected key {other}"),
@@ -200,4 +257,17 @@ fn json_mirror_decodes_with_a_generic_json_parser() {
         seen.insert(topic);
     }
     assert_eq!(seen.len(), 5, "every topic mirrored: {seen:?}");
+    // One type, one form: each mirrored audit is a line of the audit file.
+    let local: Vec<serde_json::Value> = processes
+        .read("audit.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("audit line is JSON"))
+        .collect();
+    assert!(!mirrored_audits.is_empty());
+    for audit in &mirrored_audits {
+        assert!(
+            local.contains(audit),
+            "the mirrored audit is not a line of audit.jsonl: {audit}"
+        );
+    }
 }

@@ -25,6 +25,8 @@ struct Args {
     /// Zenoh configuration (JSON5), e.g. deploy/zenoh/monitor.json5.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    /// Vehicle id: the second chunk of the keys (`cis/<id>/...`), as given
+    /// to that vehicle's `bridge --vehicle-id`.
     #[arg(long, default_value = "veh1")]
     vehicle_id: String,
     /// One JSON object per line instead of text.
@@ -44,10 +46,12 @@ struct Args {
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
     /// Give up (exit 3) if nothing at all arrived within this long, s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds)]
     give_up_after: Option<f64>,
     /// Stop when nothing arrived for this long (after the first sample), s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S",
+        value_parser = cis_core::duration::seconds)]
     idle_timeout: Option<f64>,
 }
 
@@ -213,14 +217,16 @@ fn run(args: &Args) -> Result<(), MonitorError> {
         };
         entry.record(&header, now_ns);
         let mut to_record: Option<serde_json::Value> = None;
+        // Tubes and plans are also drawn in the recording's scene.
+        let (mut tube_to_record, mut plan_to_record) = (None, None);
         let decoded = match topic.as_str() {
             "state" => wire::decode::<StateMsg>(&bytes).map(|m| latest_state = Some(m)),
             "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
-                to_record = serde_json::to_value(&m).ok();
                 if let Some(cycle) = pairing.plan(m.cycle, m.peak_slip_deg) {
                     cycles += 1;
                     print_cycle(args, &cycle);
                 }
+                plan_to_record = Some(m);
             }),
             "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
                 to_record = serde_json::to_value(&audit).ok();
@@ -230,14 +236,23 @@ fn run(args: &Args) -> Result<(), MonitorError> {
                     print_cycle(args, &cycle);
                 }
             }),
-            "tube" => wire::decode::<wire::TubeMsg>(&bytes)
-                .map(|m| to_record = serde_json::to_value(m).ok()),
+            "tube" => wire::decode::<wire::TubeMsg>(&bytes).map(|m| tube_to_record = Some(m)),
             _ => wire::decode::<wire::CommandMsg>(&bytes)
                 .map(|m| to_record = serde_json::to_value(m).ok()),
         };
         if let (Some(recorder), Ok(())) = (recorder.as_mut(), &decoded) {
             match (topic.as_str(), &latest_state, to_record) {
                 ("state", Some(state), _) => recorder.record_state(state, now_ns)?,
+                ("tube", _, _) => {
+                    if let Some(tube) = &tube_to_record {
+                        recorder.record_tube(tube, now_ns)?
+                    }
+                }
+                ("plan", _, _) => {
+                    if let Some(plan) = &plan_to_record {
+                        recorder.record_plan(plan, now_ns)?
+                    }
+                }
                 (_, _, Some(value)) => recorder.record(&topic, &value, header.stamp_ns, now_ns)?,
                 _ => {}
             }
@@ -306,7 +321,7 @@ fn print_cycle(args: &Args, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>)
         let line = json!({
             "cycle": audit.cycle,
             "kind": audit.kind,
-            "status": audit.solve_status,
+            "solve_status": audit.solve_status,
             "iterations": audit.iterations,
             "planned_peak_slip_deg": planned_peak,
             "cycle_ms": audit.cycle_ns as f64 * 1e-6,

@@ -33,7 +33,8 @@ pub struct Args {
     #[arg(long)]
     pub lockstep: bool,
     /// Bound on each solve, ms (default 80 in real time, none in lockstep; 0 = none).
-    #[arg(long, value_name = "MS")]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis)]
     pub deadline: Option<f64>,
     /// Steer the rear axle too.
     #[arg(long)]
@@ -43,10 +44,12 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "sqp")]
     pub solver: SolverKind,
     /// A state older than this at the start of a cycle is stale: fall back, ms.
-    #[arg(long, value_name = "MS", default_value_t = 250.0)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, default_value_t = 250.0)]
     pub max_state_age: f64,
     /// A tube older than this is stale: fall back, ms.
-    #[arg(long, value_name = "MS", default_value_t = 500.0)]
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis, default_value_t = 500.0)]
     pub max_tube_age: f64,
     /// The audit file: one JSON line per planning cycle.
     #[arg(long, value_name = "FILE", default_value = "out/audit.jsonl")]
@@ -136,7 +139,7 @@ fn run(args: &Args) -> Result<(), String> {
     let audit_file = file
         .try_clone()
         .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
-    let (audit_layer, audit) = AuditLayer::new(Box::new(std::io::BufWriter::new(file)));
+    let (audit_layer, audit) = AuditLayer::new();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // RUST_LOG filters the log only; the audit layer sees every cycle.
@@ -170,7 +173,8 @@ fn run(args: &Args) -> Result<(), String> {
     let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
-    let mut looper = cycle::Loop::new(&node, args, controller, deadline, audit)?;
+    let audit_lines = std::io::BufWriter::new(file);
+    let mut looper = cycle::Loop::new(&node, args, controller, deadline, (audit, audit_lines))?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
