@@ -277,6 +277,8 @@ fn run(args: &Args) -> Result<(), String> {
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
+    // Real-time mode before the state subscriber says "ready" (see planner).
+    args.realtime.apply().map_err(|e| e.to_string())?;
     // The state subscriber comes last: once it is connected, this process is
     // ready (vehicle-sim --wait-for names it).
     let states: Receiver<StateMsg> =
@@ -284,7 +286,6 @@ fn run(args: &Args) -> Result<(), String> {
     let _guard = waitset
         .attach_notification(states.listener())
         .map_err(|e| format!("waitset attach: {e:?}"))?;
-    args.realtime.apply().map_err(|e| e.to_string())?;
     tracing::info!(
         appears_s,
         edge_jitter_m = jitter.edge_sigma_m,

@@ -178,6 +178,11 @@ fn run(args: &Args) -> Result<(), String> {
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
+    // Real-time mode before the state subscriber says "ready": locking the
+    // memory takes tens of ms, and a sim that starts meanwhile would run
+    // its first cycles without this planner. MCL_FUTURE locks what is
+    // mapped later.
+    args.realtime.apply().map_err(|e| e.to_string())?;
     // The state subscriber comes last: once it is connected, this process is
     // ready (vehicle-sim --wait-for names it).
     let states: Receiver<StateMsg> =
@@ -188,8 +193,6 @@ fn run(args: &Args) -> Result<(), String> {
     let _tube_guard = waitset
         .attach_notification(tubes.listener())
         .map_err(|e| format!("{e:?}"))?;
-    // Every resource exists: lock it in, and run the cycles at real-time priority.
-    args.realtime.apply().map_err(|e| e.to_string())?;
     audit_file
         .set_len(0)
         .map_err(|e| format!("cannot empty {}: {e}", args.audit.display()))?;
