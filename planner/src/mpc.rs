@@ -335,7 +335,11 @@ impl MpcController {
         };
         self.last_iterate = None;
         match result {
-            Ok(plan) => self.command_plan(&mut decision, plan, cycle),
+            Ok(plan) => {
+                self.command_plan(&mut decision, plan, cycle);
+                // A recovery tried first may have left its reason.
+                decision.failure = None;
+            }
             Err(error) => self.on_failure(&mut decision, error, cycle, state, tube, started),
         }
         self.estimator.record_command(cycle, decision.rates);
