@@ -455,13 +455,25 @@ mod tests {
 
     #[test]
     fn report_counts_decisions_and_side_switches() {
-        let lines = [
-            r#"{"decision":"cruise","kind":"cruise"}"#,
-            r#"{"decision":"steer","side":"outside","kind":"plan"}"#,
-            r#"{"decision":"steer","side":"outside","kind":"shifted"}"#,
-            r#"{"decision":"none_feasible","side":"inside","kind":"recovery"}"#,
-            r#"{"decision":"steer","side":"inside","kind":"plan"}"#,
-        ];
+        use cis_core::wire::{CandidateSide as Side, DecisionKind as D};
+        let mut text = Vec::new();
+        for (cycle, (decision, side, kind)) in [
+            (D::Cruise, None, CommandKind::Cruise),
+            (D::Steer, Some(Side::Outside), CommandKind::Plan),
+            (D::Steer, Some(Side::Outside), CommandKind::Shifted),
+            (D::NoneFeasible, Some(Side::Inside), CommandKind::Recovery),
+            (D::Steer, Some(Side::Inside), CommandKind::Plan),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut line = record(cycle as u64, true, Some(1_000));
+            line.kind = kind;
+            line.decision.decision = decision;
+            line.decision.side = side;
+            write_line(&mut text, &line).unwrap();
+        }
+        let lines = [String::from_utf8(text).unwrap()];
         let summary = summarise(&lines.join("\n"));
         assert_eq!(summary.decisions["steer outside"], 2);
         assert_eq!(summary.decisions["steer inside"], 1);
