@@ -114,8 +114,12 @@ impl Run {
         self.audit
             .iter()
             .map(|l| {
-                let text = |k: &str| l[k].as_str().unwrap_or("-").to_owned();
-                (text("decision"), text("side"), text("kind"))
+                let text = |v: &serde_json::Value| v.as_str().unwrap_or("-").to_owned();
+                (
+                    text(&l["decision"]["decision"]),
+                    text(&l["decision"]["side"]),
+                    text(&l["kind"]),
+                )
             })
             .collect()
     }
@@ -251,7 +255,10 @@ fn a_car_alongside_in_the_outside_lane_sends_the_car_inside() {
         run.context()
     );
     for line in &run.audit {
-        assert!(line["outside_status"].is_null(), "outside offered: {line}");
+        assert!(
+            candidate(line, "outside").is_none(),
+            "outside offered: {line}"
+        );
     }
     let offset = run.final_offset_m();
     assert!(
@@ -271,8 +278,9 @@ fn with_the_outside_lane_free_the_lower_peak_is_taken() {
     );
     let first = &run.audit[0];
     assert_eq!(first["decision"]["decision"], "steer", "{}", run.context());
-    let outside = first["outside_peak_slip_deg"].as_f64().unwrap();
-    let inside = first["inside_peak_slip_deg"].as_f64();
+    let peak = |side: &str| candidate(first, side).and_then(|c| c["peak_slip_deg"].as_f64());
+    let outside = peak("outside").unwrap();
+    let inside = peak("inside");
     println!("first cycle: outside {outside:.3} deg, inside {inside:?} deg");
     let expected = match inside {
         Some(inside) if inside < outside => "inside",
@@ -399,4 +407,12 @@ fn a_car_closing_the_gap_mid_manoeuvre_gives_a_verified_switch_or_a_flagged_fall
     );
     let clearance = run.assert_clear_of(&[hidden]);
     println!("smallest clearance to the hidden car: {clearance:.2} m");
+}
+
+/// The audit line's report of the candidate on `side`, if it was offered.
+fn candidate<'a>(line: &'a serde_json::Value, side: &str) -> Option<&'a serde_json::Value> {
+    line["decision"]["candidates"]
+        .as_array()?
+        .iter()
+        .find(|c| c["side"] == side)
 }
