@@ -16,6 +16,7 @@ use clap::Parser;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 /// Bridge the CIS topics between iceoryx2 on this host and Zenoh.
@@ -136,9 +137,18 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
     skip_publisher: u32,
 ) -> Result<Box<dyn Lane>, String> {
     let receiver: Receiver<M> = Receiver::new(node, service).map_err(|e| e.to_string())?;
+    // The 10 Hz topics (plan, audit, command, tube) wait for a slow
+    // subscriber rather than drop; the 100 Hz state may drop under
+    // congestion, which the sequence numbers then report.
+    let congestion = if topic == "state" {
+        CongestionControl::Drop
+    } else {
+        CongestionControl::Block
+    };
     let postcard = session
         .declare_publisher(key(&args.vehicle_id, topic))
         .encoding(postcard_encoding(topic))
+        .congestion_control(congestion)
         .wait()
         .map_err(|e| format!("zenoh publisher for {topic}: {e}"))?;
     let json = if args.json_mirror {
@@ -146,6 +156,7 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
             session
                 .declare_publisher(json_key(&args.vehicle_id, topic))
                 .encoding(Encoding::APPLICATION_JSON)
+                .congestion_control(congestion)
                 .wait()
                 .map_err(|e| format!("zenoh JSON publisher for {topic}: {e}"))?,
         )
