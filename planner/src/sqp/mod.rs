@@ -67,6 +67,14 @@ pub struct Sqp {
     /// The peak at the last consecutive feasible iterations, oldest first.
     recent_peaks: Vec<f64>,
     shifted_rows: Vec<Option<usize>>,
+    work: WorkCounts,
+}
+
+/// The work of one solve, for [`SqpInfo`].
+#[derive(Debug, Clone, Copy, Default)]
+struct WorkCounts {
+    qp_solves: usize,
+    trial_evaluations: usize,
 }
 
 impl Sqp {
@@ -115,6 +123,7 @@ impl Sqp {
             active_hint: Vec::with_capacity(n),
             recent_peaks: Vec::with_capacity(settings.plateau_iterations),
             shifted_rows: rows.shifted_rows(&layout),
+            work: WorkCounts::default(),
             dense_index,
             rows,
             layout,
@@ -164,6 +173,20 @@ impl Sqp {
         s: Option<f64>,
         deadline: Option<Instant>,
     ) -> (f64, SqpInfo) {
+        self.work = WorkCounts::default();
+        let (s, mut info) = self.iterate(data, u, s, deadline);
+        info.qp_solves = self.work.qp_solves;
+        info.trial_evaluations = self.work.trial_evaluations;
+        (s, info)
+    }
+
+    fn iterate(
+        &mut self,
+        data: &ProblemData,
+        u: &mut [f64],
+        s: Option<f64>,
+        deadline: Option<Instant>,
+    ) -> (f64, SqpInfo) {
         let peak_bounds = (crate::ocp::MIN_PEAK_DEG, data.slip_limit_deg);
         let nc = self.layout.controls;
         self.eval.invalidate();
@@ -174,6 +197,8 @@ impl Sqp {
             status: SqpStatus::EvaluationFailed,
             iterations: 0,
             qp_changes: 0,
+            qp_solves: 0,
+            trial_evaluations: 0,
             rejected_steps: 0,
             corrections: 0,
             hessian_resets: 0,

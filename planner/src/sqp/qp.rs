@@ -70,14 +70,55 @@ impl QpWorkspace {
 }
 
 /// Rows `a` (row-major, `b.len() x n`) with offsets `b`: row `i` is `a_i' x + b_i >= 0`.
+///
+/// The SQP's rows are causal: a point's row depends on the controls up to
+/// its interval, so most of each row is zero. `leading[i]` bounds row `i`'s
+/// nonzeros to its first `leading[i]` and its last `trailing` entries (the
+/// peak and elastic variables), and the slacks skip the rest.
 pub struct Rows<'a> {
     pub a: &'a [f64],
     pub b: &'a [f64],
+    pub leading: &'a [usize],
+    pub trailing: usize,
+    /// `|a_i|_2` over the first `n - trailing` entries, kept by the owner:
+    /// the rows' normals change less often than `b`.
+    pub norms: &'a [f64],
 }
 
 impl Rows<'_> {
     pub(super) fn row(&self, i: usize, n: usize) -> &[f64] {
         &self.a[i * n..(i + 1) * n]
+    }
+
+    /// `a_i' x + b_i` over the leading part of row `i`.
+    #[inline]
+    pub(super) fn leading_slack(&self, i: usize, n: usize, x: &[f64]) -> f64 {
+        let lead = self.leading[i];
+        dot(&self.a[i * n..i * n + lead], &x[..lead]) + self.b[i]
+    }
+
+    /// `a_i' x` over the trailing entries of row `i`.
+    #[inline]
+    pub(super) fn trailing_product(&self, i: usize, n: usize, x: &[f64]) -> f64 {
+        let tail = n - self.trailing;
+        match (&self.a[i * n + tail..(i + 1) * n], &x[tail..]) {
+            ([a0, a1], [x0, x1]) => a0 * x0 + a1 * x1,
+            (a, x) => dot(a, x),
+        }
+    }
+
+    /// `a_i' x + b_i`.
+    pub(super) fn slack(&self, i: usize, n: usize, x: &[f64]) -> f64 {
+        self.leading_slack(i, n, x) + self.trailing_product(i, n, x)
+    }
+}
+
+/// `|a_i|_2` over the first `n - trailing` entries of each row of a
+/// row-major `a` with `n` columns.
+pub fn row_norms(a: &[f64], n: usize, trailing: usize, norms: &mut [f64]) {
+    for (norm, row) in norms.iter_mut().zip(a.chunks_exact(n)) {
+        let lead = &row[..n - trailing];
+        *norm = dot(lead, lead).sqrt();
     }
 }
 
@@ -99,6 +140,7 @@ pub fn solve(
     let n = ws.n;
     let m = rows.b.len();
     debug_assert_eq!(rows.a.len(), m * n);
+    debug_assert!(rows.leading.len() == m && rows.norms.len() == m && rows.trailing <= n);
     cholesky(hessian, n)?;
     inverse_transpose_factor(hessian, &mut ws.j, n);
     // x = -G^-1 g = -J J' g
@@ -185,7 +227,8 @@ pub fn solve(
             for i in 0..n {
                 x[i] += t * ws.z[i];
             }
-            ws.screen.moved(t * dot(&ws.z, &ws.z).sqrt());
+            let lead = &ws.z[..n - rows.trailing];
+            ws.screen.moved(t * dot(lead, lead).sqrt());
             objective += t * z_normal * (0.5 * t + entering_multiplier);
             for k in 0..q {
                 ws.multipliers[k] -= t * ws.step[k];
@@ -200,7 +243,7 @@ pub fn solve(
                 break;
             }
             delete_row(ws, leaving.expect("partial step is finite"));
-            entering_slack = dot(normal, x) + rows.b[entering];
+            entering_slack = rows.slack(entering, n, x);
         }
     }
 }
@@ -380,7 +423,8 @@ fn delete_row(ws: &mut QpWorkspace, position: usize) {
     let q = q - 1;
     for j in position..q {
         let (a, b) = (ws.r[j * n + j], ws.r[(j + 1) * n + j]);
-        let h = a.hypot(b);
+        // Well-scaled entries: no need for hypot's overflow guard, which costs.
+        let h = (a * a + b * b).sqrt();
         if h == 0.0 {
             continue;
         }
@@ -409,7 +453,7 @@ fn givens(v: &mut [f64], i: usize, k: usize) -> Option<(f64, f64)> {
     if b == 0.0 {
         return None;
     }
-    let h = a.hypot(b);
+    let h = (a * a + b * b).sqrt();
     let (mut c, mut s) = (a / h, b / h);
     v[k] = 0.0;
     if c < 0.0 {
@@ -438,21 +482,28 @@ fn rotate_columns(m: &mut [f64], rows: usize, n: usize, i: usize, k: usize, c: f
 mod tests {
     use super::*;
 
+    /// Calls `f` with `a`, `b` as dense rows (no structural zeros).
+    fn with_dense_rows<R>(a: &[f64], b: &[f64], n: usize, f: impl FnOnce(&Rows<'_>) -> R) -> R {
+        let leading = vec![n; b.len()];
+        let mut norms = vec![0.0; b.len()];
+        row_norms(a, n, 0, &mut norms);
+        f(&Rows {
+            a,
+            b,
+            leading: &leading,
+            trailing: 0,
+            norms: &norms,
+        })
+    }
+
     fn solve_small(g: &[f64], c: &[f64], a: &[f64], b: &[f64]) -> (Vec<f64>, QpWorkspace) {
         let n = c.len();
         let mut ws = QpWorkspace::new(n, b.len());
         let mut hessian = g.to_vec();
         let mut x = vec![0.0; n];
-        solve(
-            &mut ws,
-            &mut hessian,
-            c,
-            &Rows { a, b },
-            &[],
-            1e-12,
-            100,
-            &mut x,
-        )
+        with_dense_rows(a, b, n, |rows| {
+            solve(&mut ws, &mut hessian, c, rows, &[], 1e-12, 100, &mut x)
+        })
         .expect("solvable");
         (x, ws)
     }
@@ -504,16 +555,9 @@ mod tests {
             let mut ws = QpWorkspace::new(n, b.len());
             let mut hessian = g.to_vec();
             let mut x = vec![0.0; n];
-            let objective = solve(
-                &mut ws,
-                &mut hessian,
-                &c,
-                &Rows { a: &a, b: &b },
-                hint,
-                1e-12,
-                100,
-                &mut x,
-            )
+            let objective = with_dense_rows(&a, &b, n, |rows| {
+                solve(&mut ws, &mut hessian, &c, rows, hint, 1e-12, 100, &mut x)
+            })
             .expect("solvable");
             (x, objective, ws)
         };
@@ -541,17 +585,9 @@ mod tests {
     fn solve_one_variable(a: &[f64], b: &[f64]) -> Result<f64, QpError> {
         let mut ws = QpWorkspace::new(1, b.len());
         let (mut hessian, mut x) = (vec![1.0], vec![0.0]);
-        let rows = Rows { a, b };
-        solve(
-            &mut ws,
-            &mut hessian,
-            &[0.0],
-            &rows,
-            &[],
-            1e-12,
-            100,
-            &mut x,
-        )
+        with_dense_rows(a, b, 1, |rows| {
+            solve(&mut ws, &mut hessian, &[0.0], rows, &[], 1e-12, 100, &mut x)
+        })
     }
 
     #[test]

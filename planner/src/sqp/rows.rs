@@ -34,6 +34,10 @@ pub struct QpRows {
     /// Row-major `rows x (controls + 2)`.
     pub a: Vec<f64>,
     pub b: Vec<f64>,
+    /// Each row's nonzero control prefix (see [`super::qp::Rows`]).
+    pub leading: Vec<usize>,
+    /// `|a_i|_2` over the controls, refreshed by [`Self::fill`].
+    pub norms: Vec<f64>,
 }
 
 impl QpRows {
@@ -62,11 +66,29 @@ impl QpRows {
         let controls = layout.controls;
         let n = controls + 2;
         let rows = relaxed.len() + 2 * controls + 3;
+        let mut ocp_row_leading = vec![0usize; layout.constraints];
+        let mut row_index = vec![0i32; layout.jacobian_nonzeros()];
+        let mut col_index = vec![0i32; layout.jacobian_nonzeros()];
+        layout.structure(&mut row_index, &mut col_index);
+        for (&r, &c) in row_index.iter().zip(&col_index) {
+            let end = &mut ocp_row_leading[r as usize];
+            *end = (*end).max(c as usize + 1);
+        }
+        // Rounded up to the dot product's four lanes (the entries are zeros).
+        let lanes = |end: usize| end.next_multiple_of(4).min(controls);
+        let mut leading: Vec<usize> = relaxed
+            .iter()
+            .map(|row| lanes(ocp_row_leading[row.ocp_row]))
+            .collect();
+        leading.extend((0..controls).flat_map(|c| [lanes(c + 1); 2]));
+        leading.extend([0, 0, 0]);
         let mut qp_rows = Self {
             controls,
             relaxed,
             a: vec![0.0; rows * n],
             b: vec![0.0; rows],
+            leading,
+            norms: vec![0.0; rows],
         };
         // The fixed coefficients of the hard rows.
         let first_bound = qp_rows.relaxed.len();
@@ -78,7 +100,19 @@ impl QpRows {
         qp_rows.a[s_rows * n + controls] = -1.0;
         qp_rows.a[(s_rows + 1) * n + controls] = 1.0;
         qp_rows.a[(s_rows + 2) * n + controls + 1] = 1.0;
+        super::qp::row_norms(&qp_rows.a, n, 2, &mut qp_rows.norms);
         qp_rows
+    }
+
+    /// The rows as the QP reads them.
+    pub fn qp_rows(&self) -> super::qp::Rows<'_> {
+        super::qp::Rows {
+            a: &self.a,
+            b: &self.b,
+            leading: &self.leading,
+            trailing: 2,
+            norms: &self.norms,
+        }
     }
 
     /// Where each QP row moves when the horizon recedes by one interval
@@ -171,6 +205,8 @@ impl QpRows {
             a[nc + 1] = 1.0;
             self.b[i] = row.value(g, s);
         }
+        let relaxed = self.relaxed.len();
+        super::qp::row_norms(&self.a[..relaxed * n], n, 2, &mut self.norms[..relaxed]);
     }
 
     /// The hard rows: the rate bounds intersected with the trust region

@@ -1,20 +1,22 @@
 //! The QP's search for the most violated row, screened by a slack bound.
 
-use super::qp::{dot, QpError, Rows};
+use super::qp::{QpError, Rows};
 
 /// Finds the most violated row without evaluating every row at every
-/// active-set change. Each row keeps the slack it had when last evaluated and
-/// the distance `x` has travelled since (an upper bound on `|x - x_then|_2`
-/// by the triangle inequality); a row whose slack cannot have fallen below
-/// the tolerance, `slack_then - |a_i|_2 * travelled >= -tol`, is skipped.
-/// Most of the ~2000 rows are far from active, so most changes evaluate a
-/// few hundred rows instead of all of them; the chosen row is the one a full
-/// scan picks, up to the slacks' rounding.
+/// active-set change. Each row keeps its leading part's slack as it was when
+/// last evaluated, and the distance the leading part of `x` has travelled
+/// since (an upper bound on `|x_lead - x_then|_2` by the triangle
+/// inequality). The trailing entries (the peak and the elastic variable,
+/// which move most in a hard QP and enter nearly every row) are taken
+/// exactly, so a row whose slack cannot have fallen below the tolerance,
+/// `lead_then - |a_i,lead|_2 * travelled + a_i,trail' x_trail >= -tol`,
+/// is skipped. Most rows are far from active, so most changes evaluate a
+/// few of them instead of all; the chosen row is the one a full scan
+/// picks, up to the slacks' rounding.
 #[derive(Debug, Clone)]
 pub(super) struct RowScreen {
-    slack: Vec<f64>,
-    /// `|a_i|_2`.
-    norm: Vec<f64>,
+    /// `a_i,lead' x_lead + b_i` when row `i` was last evaluated.
+    leading_slack: Vec<f64>,
     /// The odometer reading when row `i` was last evaluated.
     evaluated_at: Vec<f64>,
     odometer: f64,
@@ -24,8 +26,7 @@ pub(super) struct RowScreen {
 impl RowScreen {
     pub(super) fn new(m: usize) -> Self {
         Self {
-            slack: vec![0.0; m],
-            norm: vec![0.0; m],
+            leading_slack: vec![0.0; m],
             evaluated_at: vec![0.0; m],
             odometer: 0.0,
             active: vec![false; m],
@@ -40,11 +41,9 @@ impl RowScreen {
         // anywhere makes it non-finite.
         let mut total = 0.0;
         for i in 0..rows.b.len() {
-            let a = rows.row(i, n);
-            self.slack[i] = dot(a, x) + rows.b[i];
-            self.norm[i] = dot(a, a).sqrt();
+            self.leading_slack[i] = rows.leading_slack(i, n, x);
             self.evaluated_at[i] = 0.0;
-            total += self.slack[i] + self.norm[i];
+            total += self.leading_slack[i] + rows.trailing_product(i, n, x) + rows.norms[i];
         }
         if total.is_finite() {
             Ok(())
@@ -53,7 +52,7 @@ impl RowScreen {
         }
     }
 
-    /// `x` moved by `distance` in the 2-norm.
+    /// The leading part of `x` moved by `distance` in the 2-norm.
     pub(super) fn moved(&mut self, distance: f64) {
         // A step length that rounds below zero still moved x.
         self.odometer += distance.abs();
@@ -82,15 +81,18 @@ impl RowScreen {
         let threshold = 1e-12 - tolerance;
         let mut worst: Option<(usize, f64)> = None;
         for i in 0..rows.b.len() {
-            if self.active[i]
-                || self.slack[i] - self.norm[i] * (self.odometer - self.evaluated_at[i])
-                    >= threshold
-            {
+            if self.active[i] {
                 continue;
             }
-            let slack = dot(rows.row(i, n), x) + rows.b[i];
-            self.slack[i] = slack;
+            let trailing = rows.trailing_product(i, n, x);
+            let travelled = self.odometer - self.evaluated_at[i];
+            if self.leading_slack[i] - rows.norms[i] * travelled + trailing >= threshold {
+                continue;
+            }
+            let leading = rows.leading_slack(i, n, x);
+            self.leading_slack[i] = leading;
             self.evaluated_at[i] = self.odometer;
+            let slack = leading + trailing;
             if slack < -tolerance && worst.is_none_or(|(_, w)| slack < w) {
                 worst = Some((i, slack));
             }
@@ -104,10 +106,11 @@ impl RowScreen {
 
 #[cfg(test)]
 mod tests {
+    use super::super::qp::dot;
     use super::*;
 
-    /// After any sequence of moves, the screened search names the same row
-    /// as evaluating every row.
+    /// After any sequence of moves, the screened search over the rows'
+    /// nonzeros names the same row as evaluating every row densely.
     #[test]
     fn the_screen_finds_the_row_a_full_scan_finds() {
         let (n, m) = (5, 200);
@@ -118,20 +121,42 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
         };
-        let a: Vec<f64> = (0..m * n).map(|_| random()).collect();
+        // Causal rows as the SQP's: a nonzero prefix and the last two entries.
+        let leading: Vec<usize> = (0..m).map(|i| i % (n - 1)).collect();
+        let a: Vec<f64> = (0..m * n)
+            .map(|k| {
+                let (i, c) = (k / n, k % n);
+                if c < leading[i] || c >= n - 2 {
+                    random()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let b: Vec<f64> = (0..m).map(|_| 1.0 + random()).collect();
-        let rows = Rows { a: &a, b: &b };
+        let mut norms = vec![0.0; m];
+        super::super::qp::row_norms(&a, n, 2, &mut norms);
+        let rows = Rows {
+            a: &a,
+            b: &b,
+            leading: &leading,
+            trailing: 2,
+            norms: &norms,
+        };
         let mut x = vec![0.0; n];
         let mut screen = RowScreen::new(m);
         screen.reset(&rows, n, &x).expect("finite");
         let active = [3usize, 17];
         let mut found = 0;
         for _ in 0..300 {
-            let step: Vec<f64> = (0..n).map(|_| 0.05 * random()).collect();
+            // The trailing entries move more, as the peak and elastic variables do.
+            let step: Vec<f64> = (0..n)
+                .map(|c| if c < n - 2 { 0.05 } else { 0.3 } * random())
+                .collect();
             for (xi, d) in x.iter_mut().zip(&step) {
                 *xi += d;
             }
-            screen.moved(dot(&step, &step).sqrt());
+            screen.moved(dot(&step[..n - 2], &step[..n - 2]).sqrt());
             let full = (0..m)
                 .filter(|i| !active.contains(i))
                 .map(|i| (i, dot(rows.row(i, n), &x) + b[i]))

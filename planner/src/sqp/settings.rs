@@ -104,6 +104,10 @@ pub struct SqpInfo {
     pub iterations: usize,
     /// Active-set changes over all QPs.
     pub qp_changes: usize,
+    /// QPs solved (penalty updates and second-order corrections included).
+    pub qp_solves: usize,
+    /// Trial points simulated (values only: full steps and corrections).
+    pub trial_evaluations: usize,
     /// Steps the trust-region test rejected.
     pub rejected_steps: usize,
     /// Quasi-Newton matrices restarted after losing positive definiteness.

@@ -177,6 +177,7 @@ impl Sqp {
         peak_bounds: (f64, f64),
     ) -> Option<(f64, f64)> {
         let nc = self.layout.controls;
+        self.work.trial_evaluations += 1;
         for c in 0..nc {
             self.trial[c] = u[c] + self.step[c];
         }
@@ -261,6 +262,7 @@ impl Sqp {
     /// The QP at the filled rows, into `self.step`.
     fn solve_qp(&mut self) -> Result<(), QpError> {
         let nc = self.layout.controls;
+        self.work.qp_solves += 1;
         let n = nc + 2;
         self.qp_hessian.fill(0.0);
         for i in 0..nc {
@@ -272,10 +274,7 @@ impl Sqp {
         self.qp_gradient.fill(0.0);
         self.qp_gradient[nc] = 1.0;
         self.qp_gradient[nc + 1] = self.penalty;
-        let rows = qp::Rows {
-            a: &self.rows.a,
-            b: &self.rows.b,
-        };
+        let rows = self.rows.qp_rows();
         qp::solve(
             &mut self.qp,
             &mut self.qp_hessian,
