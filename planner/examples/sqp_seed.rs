@@ -40,7 +40,7 @@ fn main() {
         sqp.forget();
         u.fill(0.0);
         let started = Instant::now();
-        let (s, info) = sqp.solve(&data, &mut u, None, None);
+        let (s, info) = sqp.solve(&data, &mut u, None, Default::default());
         println!(
             "cold {:.2} ms peak {s:.4} {:?}",
             started.elapsed().as_secs_f64() * 1e3,
@@ -50,7 +50,7 @@ fn main() {
     // Warm: the state 100 ms along the plan, the controls shifted.
     let mut peak = None;
     let mut cold_u = u.clone();
-    let (_, info) = sqp.solve(&data, &mut cold_u, None, None);
+    let (_, info) = sqp.solve(&data, &mut cold_u, None, Default::default());
     assert!(matches!(
         info.status,
         cis_planner::sqp::SqpStatus::Converged
@@ -63,7 +63,7 @@ fn main() {
         let data = ProblemData::new(&sqp_opts, state, scenario.tube.clone(), terminal);
         sqp.shift();
         let started = Instant::now();
-        let (s, info) = sqp.solve(&data, &mut u, peak, None);
+        let (s, info) = sqp.solve(&data, &mut u, peak, Default::default());
         peak = Some(s);
         println!(
             "warm {round} {:.2} ms peak {s:.4} {:?}",

@@ -22,7 +22,7 @@ use cis_core::DrivableTube;
 use crate::campaign::metrics::CommandCounts;
 use crate::estimate::ModelEstimate;
 use crate::mpc::MpcController;
-use crate::options::IterationBudget;
+use crate::options::{IterationBudget, TimeBudget};
 use crate::{Plan, PlanError, Planner, PlannerOptions, RobustOptions, SolverKind};
 
 /// The options of the `planner` process that shape its commands.
@@ -36,6 +36,9 @@ pub struct ControllerConfig {
     pub robust: RobustOptions,
     /// SQP iterations per solve (`PlannerOptions::iteration_budget`).
     pub iteration_budget: Option<IterationBudget>,
+    /// Wall time a solve may take (`PlannerOptions::time_budget`; the
+    /// real-time process's `--warm-time-budget`, `--cold-time-budget`).
+    pub time_budget: TimeBudget,
     /// When a cycle's command takes effect (the process's `--lockstep`).
     pub timing: LoopTiming,
 }
@@ -65,6 +68,7 @@ impl Default for ControllerConfig {
             deadline: None,
             robust: RobustOptions::CLOSED_LOOP,
             iteration_budget: Some(DEFAULT_ITERATION_BUDGET),
+            time_budget: TimeBudget::default(),
             timing: LoopTiming::Lockstep,
         }
     }
@@ -80,6 +84,7 @@ impl ControllerConfig {
             max_solve_time: self.deadline,
             robust: self.robust,
             iteration_budget: self.iteration_budget,
+            time_budget: self.time_budget,
             ..PlannerOptions::default()
         };
         Ok(MpcController::new(Planner::new(options)?))

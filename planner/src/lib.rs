@@ -32,7 +32,7 @@ pub use error::PlanError;
 pub use ipopt::SolveStatus;
 pub use options::{
     ConstraintForm, IterationBudget, ObjectiveForm, PlannerOptions, RobustOptions, SolverKind,
-    SEED_RHO,
+    TimeBudget, SEED_RHO,
 };
 pub use plan::{Plan, SolveInfo, SolvedBy};
 pub use planner::{solve, Planner};

@@ -407,6 +407,7 @@ impl MpcController {
                 status,
                 SolveStatus::InfeasibleProblemDetected
                     | SolveStatus::MaximumIterationsExceeded
+                    | SolveStatus::MaximumCpuTimeExceeded
                     | SolveStatus::Succeeded
                     | SolveStatus::SolvedToAcceptableLevel
             ),
@@ -429,7 +430,9 @@ impl MpcController {
                 self.last_iterate = Some((*rejected, cycle));
             } else if matches!(
                 status,
-                SolveStatus::InfeasibleProblemDetected | SolveStatus::MaximumIterationsExceeded
+                SolveStatus::InfeasibleProblemDetected
+                    | SolveStatus::MaximumIterationsExceeded
+                    | SolveStatus::MaximumCpuTimeExceeded
             ) {
                 // Where the violation was still falling (the iteration
                 // budget), the iterate is as far as the cycle can take it.

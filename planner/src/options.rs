@@ -134,6 +134,12 @@ pub struct PlannerOptions {
     /// other, and no IPOPT solve behind it. Unlike the wall-time bound, it
     /// bounds a cycle's effort the same in lockstep and in real time.
     pub iteration_budget: Option<IterationBudget>,
+    /// A real-time loop's bound on an SQP solve's wall time: at the first
+    /// iteration past it the solve ends as at the iteration budget (its
+    /// iterate verified, no IPOPT behind it), where the deadline would cut
+    /// it. It bounds the slow cycles whose iterations cost several times
+    /// the usual (second-order corrections, a recovery).
+    pub time_budget: TimeBudget,
     /// IPOPT's convergence tolerance (`tol`).
     pub tolerance: f64,
     /// IPOPT's bound on the unscaled constraint violation (`constr_viol_tol`).
@@ -170,6 +176,23 @@ impl IterationBudget {
     }
 }
 
+/// Wall time an SQP solve may take, by how it starts (`None`: unbounded).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TimeBudget {
+    pub warm: Option<Duration>,
+    pub cold: Option<Duration>,
+}
+
+impl TimeBudget {
+    pub fn for_start(&self, warm: bool) -> Option<Duration> {
+        if warm {
+            self.warm
+        } else {
+            self.cold
+        }
+    }
+}
+
 /// A raw IPOPT option value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum IpoptOption {
@@ -192,6 +215,7 @@ impl Default for PlannerOptions {
             max_solve_time: None,
             max_iterations: 500,
             iteration_budget: None,
+            time_budget: TimeBudget::default(),
             tolerance: 1e-8,
             constraint_tolerance: 1e-7,
             verifier: VerifierTolerances::default(),

@@ -17,7 +17,7 @@ use crate::ocp::layout::{EdgeRows, Layout, SlipRows};
 use crate::ocp::Ocp;
 use crate::options::{ConstraintForm, IpoptOption, ObjectiveForm, PlannerOptions, SolverKind};
 use crate::plan::{Plan, SolveInfo, SolvedBy, WarmStart};
-use crate::sqp::{Sqp, SqpStatus};
+use crate::sqp::{SolveStops, Sqp, SqpStatus};
 
 /// The solver behind a planner.
 enum Backend {
@@ -352,6 +352,14 @@ impl Planner {
         let warm = multipliers.is_some();
         self.start.copy_from_slice(&x);
         let deadline = self.options.max_solve_time.map(|limit| started + limit);
+        let stops = SolveStops {
+            deadline,
+            budget: self
+                .options
+                .time_budget
+                .for_start(warm)
+                .map(|limit| started + limit),
+        };
         let build_s = started.elapsed().as_secs_f64();
         drop(build_span);
         let solve_span = tracing::info_span!(
@@ -374,7 +382,7 @@ impl Planner {
                     &data,
                     &self.start,
                     warm,
-                    deadline,
+                    stops,
                 )
             }),
             Backend::Ipopt { .. } => None,
@@ -481,8 +489,13 @@ impl Planner {
     /// Whether the SQP ended at the iteration budget (its iterate is the
     /// answer: a budget exists to keep IPOPT's longer solve out of the cycle).
     fn stopped_by_budget(&self, sqp: &Solution, warm: bool) -> bool {
-        sqp.status == SolveStatus::MaximumIterationsExceeded
-            && self.iteration_limit(warm) < self.options.max_iterations
+        match sqp.status {
+            SolveStatus::MaximumIterationsExceeded => {
+                self.iteration_limit(warm) < self.options.max_iterations
+            }
+            SolveStatus::MaximumCpuTimeExceeded => true,
+            _ => false,
+        }
     }
 
     /// The SQP's iteration limit for a solve that starts warm or cold.
@@ -573,7 +586,7 @@ fn sqp_solve(
     data: &ProblemData,
     start: &[f64],
     warm: bool,
-    deadline: Option<Instant>,
+    stops: SolveStops,
 ) -> Solution {
     let started = Instant::now();
     if warm {
@@ -583,12 +596,13 @@ fn sqp_solve(
     }
     let mut u = start[..layout.controls].to_vec();
     let peak = warm.then(|| start[layout.epigraph_column()]);
-    let (s, info) = sqp.solve(data, &mut u, peak, deadline);
+    let (s, info) = sqp.solve(data, &mut u, peak, stops);
     let status = match info.status {
         SqpStatus::Converged => SolveStatus::Succeeded,
         SqpStatus::LocallyInfeasible => SolveStatus::InfeasibleProblemDetected,
         SqpStatus::IterationLimit => SolveStatus::MaximumIterationsExceeded,
         SqpStatus::DeadlineExceeded => SolveStatus::DeadlineExceeded,
+        SqpStatus::TimeBudgetSpent => SolveStatus::MaximumCpuTimeExceeded,
         SqpStatus::TrustRegionCollapsed => SolveStatus::SearchDirectionTooSmall,
         SqpStatus::Qp(_) => SolveStatus::ErrorInStepComputation,
         SqpStatus::EvaluationFailed => SolveStatus::InvalidNumberDetected,

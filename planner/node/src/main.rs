@@ -15,7 +15,7 @@ use cis_planner::audit::AuditLayer;
 use cis_planner::cli::RobustArgs;
 use cis_planner::closed_loop::ControllerConfig;
 use cis_planner::decider::{BrakingSettings, Decider};
-use cis_planner::SolverKind;
+use cis_planner::{SolverKind, TimeBudget};
 use cis_transport::{services, Receiver};
 use clap::Parser;
 use iceoryx2::prelude::*;
@@ -23,6 +23,32 @@ use iceoryx2::waitset::WaitSetRunResult;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::Layer;
+
+/// A real-time cycle's bound on each solve.
+const DEADLINE: Duration = Duration::from_millis(80);
+/// A real-time cycle's bounds on a solve's wall time: about twice a typical
+/// warm solve's, so that only the slow ones stop early; a cold solve's
+/// leaves it one iteration before the deadline.
+const TIME_BUDGET: TimeBudget = TimeBudget {
+    warm: Some(Duration::from_millis(15)),
+    cold: Some(Duration::from_millis(60)),
+};
+
+/// A time bound given in ms: absent, the mode's default; 0, none.
+fn time_bound(
+    flag: &str,
+    ms: Option<f64>,
+    default: Option<Duration>,
+) -> Result<Option<Duration>, String> {
+    match ms {
+        Some(ms) if !ms.is_finite() || ms < 0.0 => {
+            Err(format!("{flag} must be >= 0 and finite, got {ms}"))
+        }
+        Some(ms) if ms > 0.0 => Ok(Some(Duration::from_secs_f64(ms * 1e-3))),
+        Some(_) => Ok(None),
+        None => Ok(default),
+    }
+}
 
 /// Plan collision-imminent steering each 100 ms cycle over iceoryx2.
 #[derive(Parser)]
@@ -36,6 +62,18 @@ pub struct Args {
     #[arg(long, value_name = "MS",
         value_parser = cis_core::duration::millis)]
     pub deadline: Option<f64>,
+    /// Wall time a warm solve may take, ms: at the first SQP iteration past
+    /// it, its iterate is verified and commanded as a plan or a recovery,
+    /// as at the iteration budget (default 15 in real time, none in
+    /// lockstep; 0 = none).
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis)]
+    pub warm_time_budget: Option<f64>,
+    /// Wall time a cold solve may take, ms, as `--warm-time-budget` (default
+    /// 60 in real time, none in lockstep; 0 = none).
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis)]
+    pub cold_time_budget: Option<f64>,
     /// Steer the rear axle too.
     #[arg(long)]
     pub four_wheel: bool,
@@ -97,14 +135,19 @@ fn run(args: &Args) -> Result<(), String> {
             return Err(format!("{flag} must be positive and finite, got {value}"));
         }
     }
-    let deadline = match args.deadline {
-        Some(ms) if !ms.is_finite() || ms < 0.0 => {
-            return Err(format!("--deadline must be >= 0 and finite, got {ms}"))
-        }
-        Some(ms) if ms > 0.0 => Some(Duration::from_secs_f64(ms * 1e-3)),
-        Some(_) => None,
-        None if args.lockstep => None,
-        None => Some(Duration::from_millis(80)),
+    let real_time = !args.lockstep;
+    let deadline = time_bound("--deadline", args.deadline, real_time.then_some(DEADLINE))?;
+    let time_budget = TimeBudget {
+        warm: time_bound(
+            "--warm-time-budget",
+            args.warm_time_budget,
+            TIME_BUDGET.warm.filter(|_| real_time),
+        )?,
+        cold: time_bound(
+            "--cold-time-budget",
+            args.cold_time_budget,
+            TIME_BUDGET.cold.filter(|_| real_time),
+        )?,
     };
     // Every option is checked before the audit file is touched.
     let robust = args.robust.options()?;
@@ -162,6 +205,7 @@ fn run(args: &Args) -> Result<(), String> {
         deadline,
         robust,
         iteration_budget,
+        time_budget,
         timing: if args.lockstep {
             cis_planner::closed_loop::LoopTiming::Lockstep
         } else {

@@ -70,6 +70,29 @@ pub struct Sqp {
     work: WorkCounts,
 }
 
+/// Wall-clock ends of a solve, checked before each iteration.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SolveStops {
+    /// A hard bound: the solve is cut ([`SqpStatus::DeadlineExceeded`]).
+    pub deadline: Option<Instant>,
+    /// An anytime bound: the iterate is the answer ([`SqpStatus::TimeBudgetSpent`]).
+    pub budget: Option<Instant>,
+}
+
+impl SolveStops {
+    /// The stop that applies before iteration `done + 1`: the budget only
+    /// after one iteration, so that a slow start still moves.
+    fn first_passed(&self, now: Instant, done: usize) -> Option<SqpStatus> {
+        if self.deadline.is_some_and(|d| now >= d) {
+            Some(SqpStatus::DeadlineExceeded)
+        } else if done > 0 && self.budget.is_some_and(|b| now >= b) {
+            Some(SqpStatus::TimeBudgetSpent)
+        } else {
+            None
+        }
+    }
+}
+
 /// The work of one solve, for [`SqpInfo`].
 #[derive(Debug, Clone, Copy, Default)]
 struct WorkCounts {
@@ -171,10 +194,10 @@ impl Sqp {
         data: &ProblemData,
         u: &mut [f64],
         s: Option<f64>,
-        deadline: Option<Instant>,
+        stops: SolveStops,
     ) -> (f64, SqpInfo) {
         self.work = WorkCounts::default();
-        let (s, mut info) = self.iterate(data, u, s, deadline);
+        let (s, mut info) = self.iterate(data, u, s, stops);
         info.qp_solves = self.work.qp_solves;
         info.trial_evaluations = self.work.trial_evaluations;
         (s, info)
@@ -185,7 +208,7 @@ impl Sqp {
         data: &ProblemData,
         u: &mut [f64],
         s: Option<f64>,
-        deadline: Option<Instant>,
+        stops: SolveStops,
     ) -> (f64, SqpInfo) {
         let peak_bounds = (crate::ocp::MIN_PEAK_DEG, data.slip_limit_deg);
         let nc = self.layout.controls;
@@ -228,8 +251,8 @@ impl Sqp {
                 info.status = SqpStatus::IterationLimit;
                 return (s, info);
             }
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                info.status = SqpStatus::DeadlineExceeded;
+            if let Some(stop) = stops.first_passed(Instant::now(), info.iterations) {
+                info.status = stop;
                 return (s, info);
             }
             info.iterations += 1;

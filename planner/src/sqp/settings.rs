@@ -90,6 +90,8 @@ pub enum SqpStatus {
     LocallyInfeasible,
     IterationLimit,
     DeadlineExceeded,
+    /// The caller's time budget ran out (an anytime stop, not a failure).
+    TimeBudgetSpent,
     /// The trust region shrank below its bound without an acceptable step.
     TrustRegionCollapsed,
     Qp(QpError),

@@ -98,6 +98,9 @@ fn controller_config(args: &CampaignArgs) -> Result<ControllerConfig, String> {
         deadline,
         robust: args.robust.options()?,
         iteration_budget: args.robust.iteration_budget()?,
+        // Wall time would make runs depend on the machine: the campaign
+        // bounds effort by iterations only.
+        time_budget: Default::default(),
         timing: args.timing,
     })
 }
