@@ -21,7 +21,7 @@ fn json_has_exactly_the_documented_fields() {
     let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
     keys.sort_unstable();
     let mut expected = vec![
-        "status",
+        "solve_status",
         "feasible",
         "peak_slip_deg",
         "iterations",
@@ -37,7 +37,7 @@ fn json_has_exactly_the_documented_fields() {
     expected.sort_unstable();
     assert_eq!(keys, expected);
     assert_eq!(v["feasible"], true);
-    assert_eq!(v["status"], "succeeded");
+    assert_eq!(v["solve_status"], "succeeded");
     assert_eq!(v["dt_control_s"], 0.1);
     assert_eq!(v["initial_state"].as_array().unwrap().len(), 8);
     assert_eq!(v["controls_front_rad_s"].as_array().unwrap().len(), 30);

@@ -26,7 +26,7 @@ pub fn plan_json(plan: &Plan, tube: &DrivableTube, params: &VehicleParams) -> Va
         })
         .collect();
     json!({
-        "status": plan.info.status.to_string(),
+        "solve_status": plan.info.status.to_string(),
         "feasible": plan.feasible(),
         "peak_slip_deg": plan.peak_slip_deg,
         "iterations": plan.info.iterations,
