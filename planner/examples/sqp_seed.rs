@@ -11,10 +11,8 @@ use cis_planner::sqp::{sqp_options, Sqp, SqpSettings};
 use cis_planner::PlannerOptions;
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
-        .with_writer(std::io::stderr)
-        .init();
+    // RUST_LOG=cis_planner::sqp=trace shows every iteration.
+    cis_cli::logging::init("error");
     let options = PlannerOptions::default();
     let scenario = generate(&RoadSpec::default(), &options.params).expect("seed");
     let mut settings = SqpSettings::default();

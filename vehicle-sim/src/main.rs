@@ -36,14 +36,7 @@ fn main() -> ExitCode {
     if cis_transport::install_signal_handlers() {
         return ExitCode::SUCCESS;
     }
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        // Colours only on a terminal: log files stay plain text.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    cis_cli::logging::init(cis_cli::logging::PROCESS_DEFAULT);
     let args = Args::parse();
     match run(&args) {
         Ok(code) => code,

@@ -30,6 +30,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    cis_cli::logging::init(cis_cli::logging::TOOL_DEFAULT);
     let args = Args::parse();
     let session = match cis_bridge::open_session(None, &[], std::slice::from_ref(&args.connect)) {
         Ok(s) => s,

@@ -20,9 +20,6 @@ use cis_transport::{services, Receiver};
 use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use tracing_subscriber::layer::SubscriberExt;
-use tracing_subscriber::util::SubscriberInitExt;
-use tracing_subscriber::Layer;
 
 /// Plan collision-imminent steering each 100 ms cycle over iceoryx2.
 #[derive(Parser)]
@@ -140,19 +137,8 @@ fn run(args: &Args) -> Result<(), String> {
         .try_clone()
         .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
     let (audit_layer, audit) = AuditLayer::new();
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // RUST_LOG filters the log only; the audit layer sees every cycle.
-    tracing_subscriber::registry()
-        .with(
-            tracing_subscriber::fmt::layer()
-                .with_writer(std::io::stderr)
-                // Colours only on a terminal: log files stay plain text.
-                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-                .with_filter(filter),
-        )
-        .with(audit_layer)
-        .init();
+    cis_cli::logging::init_with(cis_cli::logging::PROCESS_DEFAULT, audit_layer);
 
     // The one place the controller is built from the options (the campaign
     // too): one per candidate side.

@@ -72,14 +72,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // Diagnostics on request only (e.g. RUST_LOG=cis_planner::sqp=trace for
     // every SQP iteration); stdout stays the JSON or the report.
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    cis_cli::logging::init(cis_cli::logging::TOOL_DEFAULT);
     match cli.command {
         Command::Plan(args) => plan_cmd::run(&args),
         Command::Audit(args) => audit(&args),
