@@ -4,3 +4,4 @@
 //! No middleware: the `cis` CLI uses it too.
 
 pub mod logging;
+pub mod road;

@@ -39,6 +39,10 @@ pub enum LaneChangeSide {
 /// in traffic, up to well past motorway limits.
 pub const SPEED_RANGE_M_S: (f64, f64) = (5.0, 70.0);
 
+/// The radii of the host lane's centre the tools accept, m: a tight urban
+/// bend up to a curve indistinguishable from a straight road.
+pub const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
+
 /// Geometry of the generated road and tube.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoadSpec {

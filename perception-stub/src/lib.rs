@@ -189,8 +189,7 @@ impl Default for InputNames {
     }
 }
 
-/// Radius of the host lane's centre, m (as `vehicle-sim --radius`).
-pub const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
+pub use cis_core::road::RADIUS_RANGE_M;
 /// Lane width, m.
 pub const LANE_WIDTH_RANGE_M: (f64, f64) = (2.5, 10.0);
 /// Distance to the obstacle when it appears, m: within sensing range. The

@@ -6,29 +6,15 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use cis_cli::road::{RoadArgs, Side, SideArgs};
 use cis_core::jitter::JitterSettings;
-use cis_core::road::{LaneChangeSide, RoadSpec, Turn};
+use cis_core::road::RoadSpec;
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_transport::{services, Receiver, Sender};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
 use perception_stub::traffic::{arc_along_host, CarOnRoad, OtherVehicle, Traffic};
 use perception_stub::{check_ranges, read_scenario, InputNames, TrafficNames, TubeSchedule};
-
-#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
-enum Side {
-    Outside,
-    Inside,
-}
-
-impl Side {
-    fn lane(self) -> LaneChangeSide {
-        match self {
-            Side::Outside => LaneChangeSide::Outside,
-            Side::Inside => LaneChangeSide::Inside,
-        }
-    }
-}
 
 /// `LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]`, e.g. `outside:-20:40`.
 fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
@@ -40,7 +26,7 @@ fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
     }
     let lane = Side::from_str(parts[0], true)
         .map_err(|_| format!("`{text}`: lane `{}` is not outside or inside", parts[0]))?
-        .lane();
+        .into();
     let number = |i: usize, what: &str| {
         parts[i]
             .parse::<f64>()
@@ -61,33 +47,15 @@ fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
     })
 }
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum CurveTurn {
-    Right,
-    Left,
-}
-
 /// Publish the drivable tube of the seed road (or a variant) over iceoryx2.
 #[derive(Parser)]
 #[command(name = "perception-stub", version, allow_negative_numbers = true)]
 struct Args {
-    /// Radius of the host lane's centre, m, in [20, 100000].
-    #[arg(
-        long,
-        value_name = "M",
-        default_value_t = 500.0,
-        conflicts_with = "straight"
-    )]
-    radius: f64,
-    /// A straight road instead of the curve.
-    #[arg(long)]
-    straight: bool,
-    /// Direction of the curve.
-    #[arg(long, value_enum, default_value = "right")]
-    turn: CurveTurn,
-    /// Which neighbouring lane the tube leads into.
-    #[arg(long, value_enum, default_value = "outside")]
-    side: Side,
+    #[command(flatten)]
+    road: RoadArgs,
+    /// The lane the tube leads into.
+    #[command(flatten)]
+    side: SideArgs,
     /// The neighbouring lanes that exist, in order of preference, each a
     /// candidate lane change (default: the one of --side).
     #[arg(long, value_enum, value_delimiter = ',', value_name = "LANE,..")]
@@ -171,15 +139,9 @@ fn main() -> ExitCode {
 
 fn run(args: &Args) -> Result<(), String> {
     let mut spec = RoadSpec {
-        radius_m: (!args.straight).then_some(args.radius),
-        turn: match args.turn {
-            CurveTurn::Right => Turn::Right,
-            CurveTurn::Left => Turn::Left,
-        },
-        side: match args.side {
-            Side::Outside => LaneChangeSide::Outside,
-            Side::Inside => LaneChangeSide::Inside,
-        },
+        radius_m: args.road.radius_m(),
+        turn: args.road.turn.into(),
+        side: args.side.side.into(),
         lane_width_m: args.lane_width,
         obstacle_m: args.obstacle,
         ..RoadSpec::default()
@@ -202,7 +164,7 @@ fn run(args: &Args) -> Result<(), String> {
         lanes: if args.lanes.is_empty() {
             vec![spec.side]
         } else {
-            args.lanes.iter().map(|l| l.lane()).collect()
+            args.lanes.iter().map(|&l| l.into()).collect()
         },
         obstacle_speed_m_s: args.obstacle_speed,
         vehicles: args.vehicle.clone(),

@@ -4,15 +4,9 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 
 use crate::config::{self, ConfigError, Field, Inputs};
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum CurveTurn {
-    Right,
-    Left,
-}
 
 /// Simulate the car and close the loop with the planner over iceoryx2.
 ///
@@ -39,22 +33,9 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     pub run: f64,
-    /// Radius of the host lane's centre, m, in [20, 100000] (for the initial
-    /// steady cornering).
-    #[arg(
-        long,
-        value_name = "M",
-        default_value_t = 500.0,
-        conflicts_with = "straight",
-        allow_negative_numbers = true
-    )]
-    pub radius: f64,
-    /// A straight road.
-    #[arg(long)]
-    pub straight: bool,
-    /// Direction of the curve.
-    #[arg(long, value_enum, default_value = "right")]
-    pub turn: CurveTurn,
+    /// The road, for the initial steady cornering.
+    #[command(flatten)]
+    pub road: cis_cli::road::RoadArgs,
     /// Speed, m/s, in [5, 70].
     #[arg(
         long,
@@ -190,7 +171,12 @@ const fn run_field(flag: &'static str, min: f64, max: f64, unit: &'static str) -
 }
 
 pub const RUN: Field = run_field("--run", 0.01, 600.0, "s");
-pub const RADIUS: Field = run_field("--radius", 20.0, 100_000.0, "m");
+pub const RADIUS: Field = run_field(
+    "--radius",
+    cis_core::road::RADIUS_RANGE_M.0,
+    cis_core::road::RADIUS_RANGE_M.1,
+    "m",
+);
 pub const SPEED: Field = run_field("--speed", 5.0, 70.0, "m/s");
 pub const COMMAND_TIMEOUT: Field = run_field("--command-timeout", 10.0, 10_000.0, "ms");
 pub const RETRANSMIT: Field = run_field("--retransmit", 10.0, 10_000.0, "ms");
@@ -212,7 +198,7 @@ impl Args {
         let mut checked = Inputs::default();
         let values = [
             self.run,
-            self.radius,
+            self.road.radius,
             self.speed,
             self.command_timeout,
             self.retransmit,

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use cis_core::plant::Plant;
+use cis_core::road::Turn;
 use cis_core::sensor::{Sensor, PUBLICATION_PERIOD_S};
 use cis_core::steady::steady_cornering;
 use cis_core::wire::{CommandKind, CommandMsg, StateMsg, TubeMsg};
@@ -17,7 +18,7 @@ use cis_core::{DrivableTube, VehicleParams};
 use cis_transport::{monotonic_ns, services, Receiver, Sender};
 use clap::Parser;
 use iceoryx2::prelude::*;
-use vehicle_sim::args::{Args, CurveTurn};
+use vehicle_sim::args::Args;
 use vehicle_sim::config;
 use vehicle_sim::schedule::{Arrival, CommandSchedule};
 
@@ -360,10 +361,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     let sensor = Sensor::new(sensor_settings).map_err(|e| e.to_string())?;
     // Before anything runs: a run whose trajectory cannot be written is lost.
     report::check_writable(&args.out)?;
-    let curvature = match (args.straight, args.turn) {
-        (true, _) => 0.0,
-        (false, CurveTurn::Right) => -1.0 / args.radius,
-        (false, CurveTurn::Left) => 1.0 / args.radius,
+    let curvature = match (args.road.radius_m(), Turn::from(args.road.turn)) {
+        (None, _) => 0.0,
+        (Some(r), Turn::Right) => -1.0 / r,
+        (Some(r), Turn::Left) => 1.0 / r,
     };
     let model = VehicleParams::default();
     let initial = steady_cornering(&model, args.speed, curvature)

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use cis_core::braking::DEFAULT_DELAY_S;
-use cis_core::road::{LaneChangeSide, RoadSpec, SPEED_RANGE_M_S};
+use cis_core::road::{LaneChangeSide, RoadSpec, RADIUS_RANGE_M, SPEED_RANGE_M_S};
 use cis_planner::envelope::{
     braking_boundary_m, run_envelope, Axis, CellResult, CellSetup, EnvelopeMap, Grid, MapKey,
 };
@@ -20,8 +20,6 @@ use crate::envelope_plot::{heat_map, MapView};
 /// The obstacle distances a map may span, m: beyond the transition at the
 /// near end, and short of the tube's end at the far one.
 const DISTANCE_RANGE_M: (f64, f64) = (5.0, 150.0);
-/// The radii accepted, m (as `vehicle-sim --radius`).
-const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Sides {

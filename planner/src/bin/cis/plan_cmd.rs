@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec, Turn, SPEED_RANGE_M_S};
+use cis_cli::road::{RoadArgs, SideArgs};
+use cis_core::road::{generate, RoadError, RoadSpec, SPEED_RANGE_M_S};
 use cis_planner::cli::RobustArgs;
 use cis_planner::{ObjectiveForm, PlanError, Planner, PlannerOptions, SolverKind, SEED_RHO};
 use clap::{Args, ValueEnum};
@@ -17,26 +18,11 @@ pub enum Scenario {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Side {
-    /// Into the lane away from the curve's centre (left on the seed's right-hand curve).
-    Outside,
-    /// Into the lane towards the curve's centre.
-    Inside,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Objective {
     /// Minimise s with -s <= alpha_i <= s at every point (fast, the default).
     Epigraph,
     /// The paper's KS smooth max with rho = 80 on degrees (slow to converge).
     Ks,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum CurveTurn {
-    /// Clockwise, as in the seed.
-    Right,
-    Left,
 }
 
 #[derive(Debug, Args)]
@@ -49,23 +35,10 @@ pub struct PlanArgs {
     /// Steer the rear axle too (four-wheel steering); the default is front only.
     #[arg(long)]
     four_wheel: bool,
-    /// Which neighbouring lane to change into.
-    #[arg(long, value_enum, default_value = "outside")]
-    side: Side,
-    /// Radius of the host lane's centre, m.
-    #[arg(
-        long,
-        value_name = "M",
-        default_value_t = 500.0,
-        conflicts_with = "straight"
-    )]
-    radius: f64,
-    /// A straight road instead of the curve.
-    #[arg(long)]
-    straight: bool,
-    /// Direction of the curve.
-    #[arg(long, value_enum, default_value = "right")]
-    turn: CurveTurn,
+    #[command(flatten)]
+    side: SideArgs,
+    #[command(flatten)]
+    road: RoadArgs,
     /// Distance to the obstacle along the host lane's centre, m.
     #[arg(long, value_name = "M", default_value_t = 55.0)]
     obstacle: f64,
@@ -97,16 +70,14 @@ pub fn run(args: &PlanArgs) -> ExitCode {
         eprintln!("cis plan: {e}");
         return ExitCode::from(2);
     }
+    if let Err(e) = args.road.check() {
+        eprintln!("cis plan: {e}");
+        return ExitCode::from(2);
+    }
     let spec = RoadSpec {
-        radius_m: (!args.straight).then_some(args.radius),
-        turn: match args.turn {
-            CurveTurn::Right => Turn::Right,
-            CurveTurn::Left => Turn::Left,
-        },
-        side: match args.side {
-            Side::Outside => LaneChangeSide::Outside,
-            Side::Inside => LaneChangeSide::Inside,
-        },
+        radius_m: args.road.radius_m(),
+        turn: args.road.turn.into(),
+        side: args.side.side.into(),
         obstacle_m: args.obstacle,
         ..RoadSpec::default()
     };
@@ -209,20 +180,13 @@ pub fn run(args: &PlanArgs) -> ExitCode {
 }
 
 fn args_label(args: &PlanArgs) -> String {
-    let road = if args.straight {
-        "straight road".to_owned()
-    } else {
-        format!("r = {} m", args.radius)
-    };
+    let road = args.road.label();
     let steering = if args.four_wheel {
         "four-wheel"
     } else {
         "front-only"
     };
-    let side = match args.side {
-        Side::Outside => "outside",
-        Side::Inside => "inside",
-    };
+    let side = args.side.side.name();
     format!(
         "{side} change, {road}, obstacle {} m, {} m/s, {steering}",
         args.obstacle, args.speed
