@@ -55,16 +55,13 @@ struct Args {
     idle_timeout: Option<f64>,
 }
 
-/// Sequence bookkeeping of one key.
-#[derive(Default, serde::Serialize)]
+/// Sequence bookkeeping of one key: lost and reordered messages as the
+/// stack's one definition counts them (`SequenceGate`, per publisher).
+#[derive(Default)]
 struct KeyStats {
     received: u64,
-    lost: u64,
-    reordered: u64,
     rejected: u64,
-    #[serde(skip)]
-    last: Option<(u32, u64)>,
-    #[serde(skip)]
+    gate: wire::SequenceGate,
     hops_us: Vec<f64>,
 }
 
@@ -73,19 +70,18 @@ impl KeyStats {
         self.received += 1;
         self.hops_us
             .push(now_ns.saturating_sub(header.stamp_ns) as f64 * 1e-3);
-        match self.last {
-            // Sequence 0 is a restarted publisher, not a reorder.
-            Some((id, last))
-                if id == header.publisher_id && header.sequence != 0 && header.sequence <= last =>
-            {
-                self.reordered += 1
-            }
-            Some((id, last)) if id == header.publisher_id && header.sequence != 0 => {
-                self.lost = self.lost.saturating_add(header.sequence - last - 1);
-                self.last = Some((id, header.sequence));
-            }
-            _ => self.last = Some((header.publisher_id, header.sequence)),
-        }
+        // Counted only: a late sample is still shown.
+        self.gate.accept(header);
+    }
+
+    /// Messages skipped by the sequence numbers.
+    fn lost(&self) -> u64 {
+        self.gate.gaps
+    }
+
+    /// Messages that came after a later one of their publisher.
+    fn reordered(&self) -> u64 {
+        self.gate.dropped
     }
 
     /// The stack's one percentile definition (nearest rank), as `cis audit`.
@@ -351,7 +347,7 @@ fn print_summary(args: &Args, stats: &BTreeMap<String, KeyStats>, cycles: u64) {
         let keys: serde_json::Map<String, serde_json::Value> = stats
             .iter()
             .map(|(k, s)| {
-                (k.clone(), json!({ "received": s.received, "lost": s.lost, "reordered": s.reordered, "rejected": s.rejected, "hop_us_p50": s.percentile(0.5), "hop_us_p99": s.percentile(0.99) }))
+                (k.clone(), json!({ "received": s.received, "lost": s.lost(), "reordered": s.reordered(), "rejected": s.rejected, "hop_us_p50": s.percentile(0.5), "hop_us_p99": s.percentile(0.99) }))
             })
             .collect();
         println!(
@@ -367,8 +363,42 @@ fn print_summary(args: &Args, stats: &BTreeMap<String, KeyStats>, cycles: u64) {
             };
             println!(
                 "  {key:<8} received {:5}  lost {:3}  reordered {:3}  rejected {:3}  {hop}",
-                s.received, s.lost, s.reordered, s.rejected
+                s.received,
+                s.lost(),
+                s.reordered(),
+                s.rejected
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(publisher_id: u32, sequence: u64) -> wire::Header {
+        wire::Header {
+            version: wire::WIRE_VERSION,
+            sequence,
+            publisher_id,
+            stamp_ns: 0,
+        }
+    }
+
+    #[test]
+    fn lost_and_reordered_are_counted_per_publisher() {
+        let mut stats = KeyStats::default();
+        // Two publishers interleaved (a restarted planner's old and new
+        // streams): each is followed on its own.
+        for (id, sequence) in [(1, 1), (2, 1), (1, 2), (2, 2)] {
+            stats.record(&header(id, sequence), 0);
+        }
+        assert_eq!((stats.lost(), stats.reordered()), (0, 0));
+        // Publisher 1 skips 3 while 2 goes on; then 1's 3 arrives late.
+        for (id, sequence) in [(1, 4), (2, 3), (1, 3)] {
+            stats.record(&header(id, sequence), 0);
+        }
+        assert_eq!((stats.lost(), stats.reordered()), (1, 1));
+        assert_eq!(stats.received, 7);
     }
 }
