@@ -130,15 +130,9 @@ pub fn finish(
     // The true slips: the true state (wheel angles) on the true car's
     // geometry (a CG shift moves the axles).
     let model = settings.params;
-    let rows: Vec<Vec<f64>> = samples
+    let rows: Vec<TrajectoryRow> = samples
         .iter()
-        .map(|s| {
-            let [af, ar] = slip_angles_rad(&model, &s.state);
-            let mut row = vec![s.t_s];
-            row.extend_from_slice(&s.state);
-            row.extend([af.to_degrees(), ar.to_degrees()]);
-            row
-        })
+        .map(|s| TrajectoryRow::new(s.t_s, &s.state, slip_angles_rad(&model, &s.state)))
         .collect();
     let trajectory: Vec<_> = samples.iter().map(|s| s.state).collect();
     let valid_tube = tube.filter(
@@ -167,15 +161,15 @@ pub fn finish(
         None => {
             let peak = rows
                 .iter()
-                .flat_map(|r| [r[9].abs(), r[10].abs()])
+                .flat_map(|r| [r.alpha_f_deg.abs(), r.alpha_r_deg.abs()])
                 .fold(0.0, f64::max);
             (None, peak, Some(no_tube_reason(tube.is_some(), tubes)))
         }
     };
     let report = json!({
         "dt_s": 0.01,
-        "columns": ["t", "x", "y", "psi", "u", "v", "omega", "delta_f", "delta_r", "alpha_f_deg", "alpha_r_deg"],
-        "trajectory": rows,
+        "columns": TrajectoryRow::COLUMNS,
+        "trajectory": rows.iter().map(TrajectoryRow::values).collect::<Vec<_>>(),
         "inside_tube": inside,
         "peak_slip_deg": peak,
         "largest_violation": worst,
@@ -201,13 +195,8 @@ pub fn finish(
     }
     replace_file(out, report.to_string().as_bytes())?;
     let csv_path = out.with_extension("csv");
-    let mut csv = String::from("t,x,y,psi,u,v,omega,delta_f,delta_r,alpha_f_deg,alpha_r_deg\n");
-    for row in &rows {
-        let line: Vec<String> = row.iter().map(|v| format!("{v}")).collect();
-        csv.push_str(&line.join(","));
-        csv.push('\n');
-    }
-    replace_file(&csv_path, csv.as_bytes())?;
+    let csv = csv_bytes(&rows).map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+    replace_file(&csv_path, &csv)?;
 
     let verdict_text = match inside {
         Some(true) => "INSIDE the tube, every path limit held".to_owned(),
@@ -227,6 +216,100 @@ pub fn finish(
     Ok(inside == Some(true))
 }
 
+/// One row of the actual trajectory (the CSV's columns, in order; the
+/// JSON's rows as arrays): SI units and radians, slips in degrees.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrajectoryRow {
+    #[serde(rename = "t")]
+    pub t_s: f64,
+    #[serde(rename = "x")]
+    pub x_m: f64,
+    #[serde(rename = "y")]
+    pub y_m: f64,
+    #[serde(rename = "psi")]
+    pub psi_rad: f64,
+    #[serde(rename = "u")]
+    pub u_m_s: f64,
+    #[serde(rename = "v")]
+    pub v_m_s: f64,
+    #[serde(rename = "omega")]
+    pub omega_rad_s: f64,
+    #[serde(rename = "delta_f")]
+    pub delta_f_rad: f64,
+    #[serde(rename = "delta_r")]
+    pub delta_r_rad: f64,
+    pub alpha_f_deg: f64,
+    pub alpha_r_deg: f64,
+}
+
+impl TrajectoryRow {
+    /// The column names, as the CSV header and the JSON's `columns`.
+    pub const COLUMNS: [&'static str; 11] = [
+        "t",
+        "x",
+        "y",
+        "psi",
+        "u",
+        "v",
+        "omega",
+        "delta_f",
+        "delta_r",
+        "alpha_f_deg",
+        "alpha_r_deg",
+    ];
+
+    /// The row at time `t_s` of `state` (`[x, y, psi, u, v, omega, delta_f,
+    /// delta_r]`) with its slip angles, rad.
+    pub fn new(t_s: f64, state: &[f64; 8], [alpha_f_rad, alpha_r_rad]: [f64; 2]) -> Self {
+        let [x_m, y_m, psi_rad, u_m_s, v_m_s, omega_rad_s, delta_f_rad, delta_r_rad] = *state;
+        Self {
+            t_s,
+            x_m,
+            y_m,
+            psi_rad,
+            u_m_s,
+            v_m_s,
+            omega_rad_s,
+            delta_f_rad,
+            delta_r_rad,
+            alpha_f_deg: alpha_f_rad.to_degrees(),
+            alpha_r_deg: alpha_r_rad.to_degrees(),
+        }
+    }
+
+    /// The row's values in column order.
+    pub fn values(&self) -> [f64; 11] {
+        [
+            self.t_s,
+            self.x_m,
+            self.y_m,
+            self.psi_rad,
+            self.u_m_s,
+            self.v_m_s,
+            self.omega_rad_s,
+            self.delta_f_rad,
+            self.delta_r_rad,
+            self.alpha_f_deg,
+            self.alpha_r_deg,
+        ]
+    }
+}
+
+/// The CSV of `rows`: the header, then one line per row.
+pub fn csv_bytes(rows: &[TrajectoryRow]) -> Result<Vec<u8>, csv::Error> {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    for row in rows {
+        writer.serialize(row)?;
+    }
+    if rows.is_empty() {
+        // serde writes the header with the first row; an empty run keeps it.
+        writer.write_record(TrajectoryRow::COLUMNS)?;
+    }
+    writer
+        .into_inner()
+        .map_err(|e| csv::Error::from(std::io::Error::other(e.to_string())))
+}
+
 /// Why the run could not be judged, from what the tube topic delivered.
 fn no_tube_reason(received_invalid: bool, tubes: &ReceiveCounters) -> String {
     match (received_invalid, tubes.rejected) {
@@ -235,5 +318,34 @@ fn no_tube_reason(received_invalid: bool, tubes: &ReceiveCounters) -> String {
         (false, rejected) => format!(
             "no valid tube: all {rejected} tube messages received were rejected (see the log)"
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_csv_has_the_columns_in_order_and_reads_back() {
+        let state = [1.0, -2.5, 0.01, 35.0, 0.5, -0.07, 0.002, 0.0];
+        let rows = [
+            TrajectoryRow::new(0.0, &state, [0.01, -0.02]),
+            TrajectoryRow::new(0.01, &state, [1e-7, 0.0]),
+        ];
+        let text = String::from_utf8(csv_bytes(&rows).unwrap()).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(
+            lines.next(),
+            Some("t,x,y,psi,u,v,omega,delta_f,delta_r,alpha_f_deg,alpha_r_deg")
+        );
+        assert_eq!(lines.count(), 2);
+        let read: Vec<TrajectoryRow> = csv::Reader::from_reader(text.as_bytes())
+            .deserialize()
+            .collect::<Result<_, _>>()
+            .unwrap();
+        assert_eq!(read, rows);
+        assert_eq!(read[0].values()[1..9], state);
+        let empty = String::from_utf8(csv_bytes(&[]).unwrap()).unwrap();
+        assert_eq!(empty, format!("{}\n", TrajectoryRow::COLUMNS.join(",")));
     }
 }
