@@ -110,7 +110,10 @@ fn bad_numbers_name_the_flag_the_user_set() {
     for (args, expected) in [
         // Negative numbers parse (they are values) and are rejected by value.
         (vec!["--radius", "-100"], "--radius -100:"),
-        (vec!["--radius", "10"], "--radius 10: must be in [20, 100000] m"),
+        (
+            vec!["--radius", "10"],
+            "--radius 10: must be in [20, 100000] m",
+        ),
         (vec!["--obstacle", "-5"], "--obstacle -5:"),
         // The tube's end follows from the obstacle: blame the obstacle.
         (vec!["--obstacle", "200"], "--obstacle 200:"),
