@@ -51,9 +51,7 @@ fn iceoryx2_files(dir: &Path, prefix: &str) -> Vec<String> {
         .flatten()
     {
         let name = entry.file_name().to_string_lossy().into_owned();
-        // Not counted: iceoryx2's global management segment (a node
-        // counter), one per config and persistent by design, not per process.
-        if name.starts_with(prefix) && !name.ends_with(".global_mgmt") {
+        if name.starts_with(prefix) {
             files.push(format!("/dev/shm/{name}"));
         }
     }
@@ -89,10 +87,8 @@ fn lockstep_run(processes: &mut Processes, run: usize) -> (Option<i32>, String, 
 }
 
 #[test]
-#[ignore = "1 run of 1 fails, by one file: with the stale-node cleanup at every start, all \
-            100 lockstep runs after 100 kills succeeded and at most 2 iceoryx2 files \
-            were left between runs, but one listener's event_mgmt segment in /dev/shm \
-            stayed at the end; see the README's Not done yet"]
+#[ignore = "not all dead nodes are cleaned up yet: one run left 17 dead nodes' files \
+            (74 files) after 100 kills; see the README's Not done yet"]
 fn kills_during_start_up_do_not_brick_the_namespace() {
     let mut row = FaultRow::new("crash during start-up (kill 1-30 ms after start)");
     let mut processes = Processes::new("startup-kill");

@@ -11,7 +11,6 @@ pub mod receiver;
 pub mod recovery;
 pub mod sender;
 pub mod services;
-pub mod stale;
 
 pub use clock::monotonic_ns;
 pub use receiver::Receiver;
@@ -63,31 +62,19 @@ pub fn install_signal_handlers() -> bool {
     iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
-/// Creates this process's iceoryx2 node, then removes what dead processes
-/// left: iceoryx2's dead-node cleanup (`cleanup_dead_nodes_on_creation`)
-/// and what it cannot remove ([`stale`]), so that a process restarted after
-/// `kill -9` finds its services usable and killed processes' files do not
-/// pile up.
+/// Creates this process's iceoryx2 node. Creation also removes the stale
+/// resources of dead nodes (iceoryx2's `cleanup_dead_nodes_on_creation`),
+/// so a process restarted after `kill -9` finds its services usable.
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
     let name = &node_name(name);
     let node_name: NodeName = name
         .as_str()
         .try_into()
         .map_err(|e| TransportError::ipc("node name", name, e))?;
-    let node = NodeBuilder::new()
+    NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
-        .map_err(|e| TransportError::ipc("node creation", name, e))?;
-    match stale::remove_stale_nodes(node.config()) {
-        Ok(report) if report != stale::StaleNodes::default() => {
-            tracing::info!(?report, "removed dead processes' iceoryx2 resources");
-        }
-        Ok(_) => {}
-        // Not fatal: the services may still open; a hang in creation has
-        // its own recovery.
-        Err(e) => tracing::warn!("dead-node cleanup: {e}"),
-    }
-    Ok(node)
+        .map_err(|e| TransportError::ipc("node creation", name, e))
 }
 
 /// The node name in this run's namespace: `name@namespace`.
@@ -170,9 +157,17 @@ pub(crate) fn port_owners(ids: &[iceoryx2::identifiers::UniqueNodeId]) -> Vec<Po
     owners
 }
 
-/// Removes the stale resources of every dead node (see [`stale`]); returns
-/// how many nodes.
+/// Removes the stale resources of every dead node; returns how many.
 pub fn cleanup_dead_nodes() -> Result<usize, TransportError> {
-    let report = stale::remove_stale_nodes(Config::global_config())?;
-    Ok(report.dead_removed + report.orphans_removed)
+    let mut removed = 0;
+    Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                removed += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::ipc("node listing", "*", e))?;
+    Ok(removed)
 }
