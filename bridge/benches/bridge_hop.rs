@@ -15,7 +15,7 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cis_core::wire::{CommandKind, PlanMsg, StateMsg};
+use cis_core::wire::{CommandKind, PlanMsg, PlanStatus, StateMsg};
 use cis_transport::{services, Sender};
 
 fn ip(args: &[&str]) {
@@ -178,7 +178,7 @@ fn main() {
                 controls_rad_s: vec![[0.1, 0.0]; 30],
                 states: vec![state.state; 301],
                 peak_slip_deg: 2.5,
-                solve_status: "succeeded".into(),
+                solve_status: PlanStatus::Converged,
                 iterations: 20,
                 solve_ns: 1,
                 decision: cis_core::wire::DecisionRecord::cruise(),

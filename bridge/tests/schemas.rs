@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 
 use cis_bridge::schema;
 use cis_core::wire::{
-    AuditRecord, CommandKind, CommandMsg, Header, PlanMsg, StateMsg, TubeMsg, WIRE_VERSION,
+    AuditRecord, CommandKind, CommandMsg, Header, PlanMsg, PlanStatus, StateMsg, TubeMsg,
+    WIRE_VERSION,
 };
 use serde_json::Value;
 use zenoh::Wait;
@@ -73,7 +74,7 @@ fn samples() -> Vec<(&'static str, Value)> {
         controls_rad_s: vec![[0.1, 0.0]; 30],
         states: vec![state.state; 301],
         peak_slip_deg: 2.5,
-        solve_status: "succeeded".into(),
+        solve_status: PlanStatus::Converged,
         iterations: 6,
         solve_ns: 1,
         decision: cis_core::wire::DecisionRecord::cruise(),
@@ -108,7 +109,7 @@ fn audit_sample() -> AuditRecord {
         cycle: 1,
         state_sequence: 2,
         kind: CommandKind::Plan,
-        solve_status: "succeeded".into(),
+        solve_status: PlanStatus::Converged,
         iterations: 6,
         warm_started: Some(true),
         feasible: Some(true),

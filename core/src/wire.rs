@@ -12,7 +12,7 @@ use crate::state::{StateVector, SteeringRates};
 use crate::tube::DrivableTube;
 
 /// Version of the wire format; bumped on every incompatible change.
-pub const WIRE_VERSION: u16 = 3;
+pub const WIRE_VERSION: u16 = 4;
 
 /// Largest encoded message accepted, bytes (a tube of the default maximum
 /// quadrangles is about 130 KiB; a tube message carries up to four: its
@@ -143,8 +143,10 @@ pub enum CommandKind {
     Brake,
 }
 
-/// How a candidate's solve ended, whichever solver ran it (the SQP, or
-/// IPOPT behind it). Added in version 3.
+/// How a solve ended, whichever solver ran it (the SQP, or IPOPT behind
+/// it): one type from the solver through the wire to the audit. Added in
+/// version 3; `time_budget_spent` and its use in the plan and the audit in
+/// version 4.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -155,7 +157,7 @@ pub enum PlanStatus {
     Infeasible,
     /// The cycle's deadline stopped the solve.
     DeadlineExceeded,
-    /// The iteration (or time) limit stopped the solve.
+    /// The iteration budget (or limit) stopped the solve.
     IterationLimit,
     /// Any other solver failure.
     SolverFailed,
@@ -164,6 +166,37 @@ pub enum PlanStatus {
     InvalidInput,
     /// No solve ran for this candidate this cycle.
     NotSolved,
+    /// The time budget of the solve stopped it after at least one
+    /// iteration (an anytime stop; its point may still be verified).
+    TimeBudgetSpent,
+}
+
+impl PlanStatus {
+    /// The solver reached its convergence test.
+    pub fn converged(self) -> bool {
+        self == Self::Converged
+    }
+
+    /// The snake_case name, as in the JSON form.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::Infeasible => "infeasible",
+            Self::DeadlineExceeded => "deadline_exceeded",
+            Self::IterationLimit => "iteration_limit",
+            Self::SolverFailed => "solver_failed",
+            Self::InvalidInput => "invalid_input",
+            Self::NotSolved => "not_solved",
+            Self::TimeBudgetSpent => "time_budget_spent",
+        }
+    }
+}
+
+impl std::fmt::Display for PlanStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // `pad`, so that widths in a table's format string apply.
+        f.pad(self.as_str())
+    }
 }
 
 /// What the decision layer chose this cycle. Added in version 3.
@@ -275,7 +308,8 @@ pub struct PlanMsg {
     /// Predicted states every 10 ms (301).
     pub states: Vec<StateVector>,
     pub peak_slip_deg: f64,
-    pub solve_status: String,
+    /// How the solve behind this plan ended. A string before version 4.
+    pub solve_status: PlanStatus,
     pub iterations: u32,
     pub solve_ns: u64,
     /// The decision this plan was commanded under. Added in version 3.
@@ -293,8 +327,9 @@ pub struct AuditRecord {
     pub cycle: u64,
     pub state_sequence: u64,
     pub kind: CommandKind,
-    /// The solver's status, or why no solve ran (e.g. `stale_input`).
-    pub solve_status: String,
+    /// How the cycle's solve ended (`not_solved` when none ran: the
+    /// decision says why). A string before version 4.
+    pub solve_status: PlanStatus,
     pub iterations: u32,
     /// The solve started from the previous plan; `None` when none ran.
     pub warm_started: Option<bool>,
@@ -556,6 +591,26 @@ impl SequenceGate {
 mod tests {
     use super::*;
 
+    #[test]
+    fn plan_status_names_are_its_json_names() {
+        use PlanStatus as P;
+        let all = [
+            P::Converged,
+            P::Infeasible,
+            P::DeadlineExceeded,
+            P::IterationLimit,
+            P::SolverFailed,
+            P::InvalidInput,
+            P::NotSolved,
+            P::TimeBudgetSpent,
+        ];
+        for status in all {
+            let json = serde_json::to_value(status).unwrap();
+            assert_eq!(json, serde_json::Value::from(status.as_str()), "{status:?}");
+            assert_eq!(status.to_string(), status.as_str());
+        }
+    }
+
     fn header(sequence: u64) -> Header {
         Header {
             version: WIRE_VERSION,
@@ -632,7 +687,7 @@ mod tests {
             controls_rad_s: vec![[0.1, 0.0]; 30],
             states: vec![state().state; 301],
             peak_slip_deg: 2.5,
-            solve_status: "succeeded".into(),
+            solve_status: PlanStatus::Converged,
             iterations: 30,
             solve_ns: 1,
             decision: steer(),
@@ -643,7 +698,7 @@ mod tests {
             cycle: 1,
             state_sequence: 2,
             kind: CommandKind::Fallback,
-            solve_status: "x".into(),
+            solve_status: PlanStatus::NotSolved,
             iterations: 0,
             warm_started: None,
             feasible: None,
@@ -730,7 +785,7 @@ mod tests {
             controls_rad_s: vec![[0.1, 0.0]; 30],
             states: vec![state().state; 301],
             peak_slip_deg: 2.5,
-            solve_status: "succeeded".into(),
+            solve_status: PlanStatus::Converged,
             iterations: 30,
             solve_ns: 1,
             decision,
@@ -767,14 +822,23 @@ mod tests {
                 && text.contains(&format!("version {WIRE_VERSION}")),
             "{text}"
         );
-        // A version-2 tube (no candidates) is refused by its header alone.
-        let mut old = state();
-        old.header.version = 2;
-        let text = decode::<TubeMsg>(&encode(&old)).unwrap_err().to_string();
-        assert!(
-            text.contains("tube message has wire version 2, this build speaks version 3"),
-            "{text}"
-        );
+        // An older tube (version 2 had no candidates) and an older audit
+        // (version 3's status was a string) are refused by their headers alone.
+        for (version, topic) in [(2, "tube"), (3, "audit")] {
+            let mut old = state();
+            old.header.version = version;
+            let bytes = encode(&old);
+            let text = match topic {
+                "tube" => decode::<TubeMsg>(&bytes).unwrap_err().to_string(),
+                _ => decode::<AuditRecord>(&bytes).unwrap_err().to_string(),
+            };
+            assert!(
+                text.contains(&format!(
+                    "{topic} message has wire version {version}, this build speaks version {WIRE_VERSION}"
+                )),
+                "{text}"
+            );
+        }
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use cis_core::wire::{AuditRecord, CommandKind, Header, WIRE_VERSION};
+use cis_core::wire::{AuditRecord, CommandKind, Header, PlanStatus, WIRE_VERSION};
 use cis_planner::audit::{write_line, AuditLayer};
 use serde_json::{Map, Value};
 use tracing::field::Empty;
@@ -39,12 +39,12 @@ fn one_cycle(cycle: u64) {
     )
     .entered();
     solve.record("iterations", 12u64);
-    solve.record("status", "succeeded");
+    solve.record("status", "converged");
     drop(solve);
     drop(tracing::info_span!("verify", feasible = true).entered());
     drop(tracing::info_span!("publish").entered());
     span.record("kind", "plan");
-    span.record("status", "succeeded");
+    span.record("status", "converged");
     span.record("deadline_met", true);
     span.record("state_to_command_ns", 60_000_000u64);
     drop(entered);
@@ -63,7 +63,7 @@ fn record_of(fields: &Map<String, Value>) -> AuditRecord {
         cycle: ns("cycle").unwrap_or(0),
         state_sequence: ns("state_sequence").unwrap_or(0),
         kind: CommandKind::Plan,
-        solve_status: "succeeded".into(),
+        solve_status: PlanStatus::Converged,
         iterations: ns("iterations").unwrap_or(0) as u32,
         warm_started: fields.get("warm_started").and_then(Value::as_bool),
         feasible: fields.get("feasible").and_then(Value::as_bool),

@@ -326,7 +326,7 @@ impl std::fmt::Display for AuditSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cis_core::wire::{CommandKind, Header, WIRE_VERSION};
+    use cis_core::wire::{CommandKind, Header, PlanStatus, WIRE_VERSION};
     use tracing_subscriber::layer::SubscriberExt;
 
     #[test]
@@ -391,7 +391,7 @@ mod tests {
             } else {
                 CommandKind::Fallback
             },
-            solve_status: "succeeded".into(),
+            solve_status: PlanStatus::Converged,
             iterations: 6,
             warm_started: solve_ns.map(|_| cycle > 0),
             feasible: solve_ns.map(|_| true),
@@ -450,7 +450,7 @@ mod tests {
         assert_eq!(parsed, original);
         let value: Value = serde_json::from_slice(&line).unwrap();
         assert!(value["command_to_apply_ns"].is_null());
-        assert_eq!(value["solve_status"], "succeeded");
+        assert_eq!(value["solve_status"], "converged");
     }
 
     #[test]

@@ -120,7 +120,7 @@ pub struct CycleRecord {
     pub kind: CommandKind,
     pub rates: SteeringRates,
     pub brake_request: bool,
-    pub status: String,
+    pub status: crate::PlanStatus,
     /// Solver iterations this cycle, and whether its full solve started warm.
     pub iterations: usize,
     pub warm_started: bool,

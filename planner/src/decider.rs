@@ -27,7 +27,7 @@ use cis_core::DrivableTube;
 use crate::decision::{decide, Candidate, Decision};
 use crate::estimate::PlantEstimator;
 use crate::mpc::{CycleDecision, MpcController};
-use crate::{PlanError, SolveStatus};
+use crate::PlanError;
 
 /// The sides a decider keeps a controller for, in this order.
 pub const SIDES: [CandidateSide; 3] = [
@@ -67,8 +67,14 @@ impl Default for BrakingSettings {
 pub struct DecidedCycle {
     pub command: CycleDecision,
     pub record: DecisionRecord,
-    /// The commanded candidate's solve outcome (`NotSolved` for cruise and brake).
-    pub status: PlanStatus,
+}
+
+impl DecidedCycle {
+    /// The commanded candidate's solve outcome (`NotSolved` for cruise and
+    /// brake).
+    pub fn status(&self) -> PlanStatus {
+        self.command.status
+    }
 }
 
 /// Owns one controller per candidate side and decides between them.
@@ -286,10 +292,11 @@ impl Decider {
                 let d = c.cycle(cycle, state, &message.tube, false);
                 command.get_or_insert(d);
             }
+            let mut command = command.expect("a decider has controllers");
+            command.status = PlanStatus::NotSolved;
             return DecidedCycle {
-                command: command.expect("a decider has controllers"),
+                command,
                 record: DecisionRecord::cruise(),
-                status: PlanStatus::NotSolved,
             };
         }
         self.triggered = true;
@@ -411,7 +418,7 @@ impl Decider {
         };
         CandidateReport {
             side,
-            status: plan_status(&d.status),
+            status: d.status,
             verified: verified && peak.is_some_and(f64::is_finite),
             peak_slip_deg: peak.filter(|p| p.is_finite()),
             iterations: u32::try_from(d.iterations).unwrap_or(u32::MAX),
@@ -439,7 +446,7 @@ impl Decider {
         // Hold the lane: the car cruises in steady cornering on it, whose
         // steering angle a zero rate keeps.
         let rates = [0.0, 0.0];
-        let mut command = CycleDecision::fallback("brake", String::new(), rates);
+        let mut command = CycleDecision::fallback(PlanStatus::NotSolved, String::new(), rates);
         command.kind = CommandKind::Brake;
         command.failure = None;
         self.followed = None;
@@ -493,7 +500,7 @@ impl Decider {
                 } else {
                     "no verified candidate and no usable recovery plan".to_owned()
                 };
-                (CycleDecision::fallback("none_feasible", why, rates), status)
+                (CycleDecision::fallback(status, why, rates), status)
             }
         };
         let mut command = command;
@@ -522,25 +529,13 @@ impl Decider {
         status: PlanStatus,
     ) -> DecidedCycle {
         self.commanded(cycle, command.rates);
-        DecidedCycle {
-            command,
-            record,
-            status,
-        }
+        let mut command = command;
+        command.status = status;
+        DecidedCycle { command, record }
     }
 
     /// The side of the change under way, if one has begun.
     pub fn under_way(&self) -> Option<CandidateSide> {
         self.under_way
-    }
-}
-
-/// The solver-independent status of a controller's cycle, from its status
-/// name (the controller reports the solver's status by name).
-pub fn plan_status(name: &str) -> PlanStatus {
-    match serde_json::from_value::<SolveStatus>(serde_json::Value::from(name)) {
-        Ok(status) => status.into(),
-        Err(_) if name == "invalid_input" => PlanStatus::InvalidInput,
-        Err(_) => PlanStatus::NotSolved,
     }
 }

@@ -5,8 +5,8 @@ use cis_core::steady::SteadyError;
 use cis_core::verify::VerifyError;
 use cis_core::TubeError;
 
-use crate::ipopt::{IpoptError, SolveStatus};
-use crate::plan::Plan;
+use crate::ipopt::IpoptError;
+use crate::plan::{Plan, PlanStatus};
 
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum PlanError {
@@ -26,9 +26,9 @@ pub enum PlanError {
     Verify(#[from] VerifyError),
     /// The solve ended without a plan the verifier accepts. The rejected plan
     /// is attached for diagnosis; it must never be executed.
-    #[error("infeasible: {reason} (solver status {status}, {iterations} iterations)")]
+    #[error("infeasible: {reason} (solve status {status}, {iterations} iterations)")]
     Infeasible {
-        status: SolveStatus,
+        status: PlanStatus,
         iterations: usize,
         reason: String,
         rejected: Box<Plan>,

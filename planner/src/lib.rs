@@ -34,5 +34,5 @@ pub use options::{
     ConstraintForm, IterationBudget, ObjectiveForm, PlannerOptions, RobustOptions, SolverKind,
     TimeBudget, SEED_RHO,
 };
-pub use plan::{Plan, SolveInfo, SolvedBy};
+pub use plan::{Plan, PlanStatus, SolveInfo, SolvedBy};
 pub use planner::{solve, Planner};

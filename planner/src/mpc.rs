@@ -23,8 +23,7 @@ use cis_core::{DrivableTube, TubeError};
 
 use crate::error::PlanError;
 use crate::estimate::PlantEstimator;
-use crate::ipopt::SolveStatus;
-use crate::plan::Plan;
+use crate::plan::{Plan, PlanStatus};
 use crate::planner::Planner;
 
 /// What one cycle decided.
@@ -38,8 +37,9 @@ pub struct CycleDecision {
     pub plan: Option<Plan>,
     /// The plan the command comes from (this cycle's or the shifted one).
     pub source_plan_cycle: Option<u64>,
-    /// IPOPT status or the reason no solve ran.
-    pub status: String,
+    /// How the cycle's solve ended (`NotSolved` when none ran; `failure`
+    /// and the command's kind say why).
+    pub status: PlanStatus,
     /// Solver iterations this cycle (the full problem's, plus a recovery's).
     pub iterations: usize,
     /// Whether the cycle's solve of the full problem started warm.
@@ -53,14 +53,14 @@ pub struct CycleDecision {
 
 impl CycleDecision {
     /// The flagged fallback (brake request), with no solve behind it.
-    pub fn fallback(status: &str, reason: String, rates: SteeringRates) -> Self {
+    pub fn fallback(status: PlanStatus, reason: String, rates: SteeringRates) -> Self {
         Self {
             kind: CommandKind::Fallback,
             rates,
             brake_request: true,
             plan: None,
             source_plan_cycle: None,
-            status: status.into(),
+            status,
             iterations: 0,
             warm_started: false,
             build_s: 0.0,
@@ -290,7 +290,7 @@ impl MpcController {
             brake_request: false,
             plan: None,
             source_plan_cycle: None,
-            status: "not_started".into(),
+            status: PlanStatus::NotSolved,
             iterations: 0,
             warm_started: false,
             build_s: 0.0,
@@ -372,7 +372,7 @@ impl MpcController {
         decision.kind = CommandKind::Plan;
         decision.rates = plan.controls[0];
         decision.brake_request = false;
-        decision.status = plan.info.status.to_string();
+        decision.status = plan.info.status;
         decision.iterations += plan.info.iterations;
         decision.build_s += plan.info.build_s;
         decision.solve_s += plan.info.solve_time_s;
@@ -405,11 +405,10 @@ impl MpcController {
         let recoverable = match &error {
             PlanError::Infeasible { status, .. } => matches!(
                 status,
-                SolveStatus::InfeasibleProblemDetected
-                    | SolveStatus::MaximumIterationsExceeded
-                    | SolveStatus::MaximumCpuTimeExceeded
-                    | SolveStatus::Succeeded
-                    | SolveStatus::SolvedToAcceptableLevel
+                PlanStatus::Infeasible
+                    | PlanStatus::IterationLimit
+                    | PlanStatus::TimeBudgetSpent
+                    | PlanStatus::Converged
             ),
             PlanError::InvalidTube(TubeError::StartOutside { .. }) => true,
             _ => false,
@@ -421,25 +420,23 @@ impl MpcController {
             ..
         } = error
         {
-            decision.status = status.to_string();
+            decision.status = status;
             decision.iterations = iterations;
             decision.build_s = rejected.info.build_s;
             decision.solve_s = rejected.info.solve_time_s;
             decision.verify_s = rejected.info.verify_s;
-            if status == SolveStatus::DeadlineExceeded {
+            if status == PlanStatus::DeadlineExceeded {
                 self.last_iterate = Some((*rejected, cycle));
             } else if matches!(
                 status,
-                SolveStatus::InfeasibleProblemDetected
-                    | SolveStatus::MaximumIterationsExceeded
-                    | SolveStatus::MaximumCpuTimeExceeded
+                PlanStatus::Infeasible | PlanStatus::IterationLimit | PlanStatus::TimeBudgetSpent
             ) {
                 // Where the violation was still falling (the iteration
                 // budget), the iterate is as far as the cycle can take it.
                 least_violation = Some(*rejected);
             }
         } else {
-            decision.status = "invalid_input".into();
+            decision.status = PlanStatus::InvalidInput;
         }
         if recoverable {
             // With the car inside the tube the recovery problem is this
@@ -523,8 +520,8 @@ impl MpcController {
             }
             Err(PlanError::Infeasible {
                 status, rejected, ..
-            }) if status != SolveStatus::DeadlineExceeded && recovery_usable(&rejected) => {
-                decision.status = status.to_string();
+            }) if status != PlanStatus::DeadlineExceeded && recovery_usable(&rejected) => {
+                decision.status = status;
                 decision.iterations += rejected.info.iterations;
                 decision.solve_s += rejected.info.solve_time_s;
                 decision.verify_s += rejected.info.verify_s;

@@ -4,6 +4,8 @@ use cis_core::state::{StateVector, SteeringRates};
 use cis_core::Verdict;
 
 use crate::ipopt::{Multipliers, SolveStatus};
+use crate::sqp::SqpStatus;
+pub use cis_core::wire::PlanStatus;
 
 /// A planned manoeuvre, checked by the verifier.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,21 +24,35 @@ pub struct Plan {
     pub(crate) warm: WarmStart,
 }
 
-/// Which solver produced a plan.
+/// Which solver produced a plan, with how it ended in its own terms (the
+/// solver-independent [`PlanStatus`] is in [`SolveInfo::status`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SolvedBy {
+    /// The SQP alone; its end is exactly the plan's status.
     Sqp,
-    Ipopt,
-    /// IPOPT, re-solving after the SQP stopped unfinished with this status.
-    IpoptAfterSqp(SolveStatus),
+    Ipopt(SolveStatus),
+    /// IPOPT, re-solving after the SQP stopped unfinished.
+    IpoptAfterSqp {
+        sqp: SqpStatus,
+        ipopt: SolveStatus,
+    },
+}
+
+impl SolvedBy {
+    /// Whether IPOPT gave the final point.
+    pub fn ipopt(&self) -> bool {
+        !matches!(self, Self::Sqp)
+    }
 }
 
 impl std::fmt::Display for SolvedBy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Sqp => f.write_str("SQP"),
-            Self::Ipopt => f.write_str("IPOPT"),
-            Self::IpoptAfterSqp(status) => write!(f, "IPOPT (after the SQP stopped: {status})"),
+            Self::Ipopt(status) => write!(f, "IPOPT ({status})"),
+            Self::IpoptAfterSqp { sqp, ipopt } => {
+                write!(f, "IPOPT ({ipopt}, after the SQP stopped: {sqp:?})")
+            }
         }
     }
 }
@@ -45,7 +61,8 @@ impl std::fmt::Display for SolvedBy {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveInfo {
     pub solved_by: SolvedBy,
-    pub status: SolveStatus,
+    /// How the solve ended, whichever solver ran it.
+    pub status: PlanStatus,
     pub iterations: usize,
     /// Wall time of the solver calls (both, after a fallback), s.
     pub solve_time_s: f64,

@@ -11,12 +11,12 @@ use cis_core::verify::{verify_actuated, VerifierSetup};
 use cis_core::DrivableTube;
 
 use crate::error::PlanError;
-use crate::ipopt::{IpoptSolver, Multipliers, OptionValue, Solution, SolveStatus};
+use crate::ipopt::{IpoptSolver, Multipliers, OptionValue};
 use crate::ocp::eval::{ensure_values, ProblemData, Workspace};
 use crate::ocp::layout::{EdgeRows, Layout, SlipRows};
 use crate::ocp::Ocp;
 use crate::options::{ConstraintForm, IpoptOption, ObjectiveForm, PlannerOptions, SolverKind};
-use crate::plan::{Plan, SolveInfo, SolvedBy, WarmStart};
+use crate::plan::{Plan, PlanStatus, SolveInfo, SolvedBy, WarmStart};
 use crate::sqp::{SolveStops, Sqp, SqpStatus};
 
 /// The solver behind a planner.
@@ -387,10 +387,8 @@ impl Planner {
             }),
             Backend::Ipopt { .. } => None,
         };
-        let (solution, solved_by) = match attempt {
-            Some(sqp) if !sqp_unfinished(sqp.status) || self.stopped_by_budget(&sqp, warm) => {
-                (sqp, SolvedBy::Sqp)
-            }
+        let solution = match attempt {
+            Some((sqp, end)) if !sqp_unfinished(end) || self.stopped_by_budget(end, warm) => sqp,
             attempt => {
                 let (solver, multipliers) = match &mut self.backend {
                     Backend::Ipopt {
@@ -399,9 +397,9 @@ impl Planner {
                     } => (if warm { warm_solver } else { cold }, multipliers.as_ref()),
                     Backend::Sqp { fallback, .. } => (fallback, None),
                 };
-                if let Some(sqp) = &attempt {
+                if let Some((sqp, end)) = &attempt {
                     tracing::info!(
-                        status = %sqp.status,
+                        status = ?end,
                         iterations = sqp.iterations,
                         "the SQP did not finish; IPOPT solves from the same start"
                     );
@@ -414,20 +412,29 @@ impl Planner {
                     start: &self.start,
                     multipliers,
                 };
-                let mut solution = solver.solve(&mut ocp, deadline)?;
-                let solved_by = match attempt {
-                    Some(sqp) => {
-                        solution.iterations += sqp.iterations;
-                        solution.solve_time_s += sqp.solve_time_s;
-                        SolvedBy::IpoptAfterSqp(sqp.status)
-                    }
-                    None => SolvedBy::Ipopt,
+                let ipopt = solver.solve(&mut ocp, deadline)?;
+                let mut solution = Solved {
+                    status: ipopt.status.into(),
+                    solved_by: SolvedBy::Ipopt(ipopt.status),
+                    x: ipopt.x,
+                    multipliers: ipopt.multipliers,
+                    objective: ipopt.objective,
+                    iterations: ipopt.iterations,
+                    solve_time_s: ipopt.solve_time_s,
                 };
-                (solution, solved_by)
+                if let Some((sqp, end)) = attempt {
+                    solution.iterations += sqp.iterations;
+                    solution.solve_time_s += sqp.solve_time_s;
+                    solution.solved_by = SolvedBy::IpoptAfterSqp {
+                        sqp: end,
+                        ipopt: ipopt.status,
+                    };
+                }
+                solution
             }
         };
         solve_span.record("iterations", solution.iterations as u64);
-        solve_span.record("status", solution.status.to_string().as_str());
+        solve_span.record("status", solution.status.as_str());
         drop(solve_span);
         let verify_span = tracing::info_span!("verify", feasible = tracing::field::Empty).entered();
         let verify_started = Instant::now();
@@ -455,7 +462,7 @@ impl Planner {
             four_wheel: self.options.four_wheel,
             peak_slip_deg: verdict.peak_slip_deg,
             info: SolveInfo {
-                solved_by,
+                solved_by: solution.solved_by,
                 status: solution.status,
                 iterations: solution.iterations,
                 solve_time_s: solution.solve_time_s,
@@ -488,12 +495,10 @@ impl Planner {
 
     /// Whether the SQP ended at the iteration budget (its iterate is the
     /// answer: a budget exists to keep IPOPT's longer solve out of the cycle).
-    fn stopped_by_budget(&self, sqp: &Solution, warm: bool) -> bool {
-        match sqp.status {
-            SolveStatus::MaximumIterationsExceeded => {
-                self.iteration_limit(warm) < self.options.max_iterations
-            }
-            SolveStatus::MaximumCpuTimeExceeded => true,
+    fn stopped_by_budget(&self, end: SqpStatus, warm: bool) -> bool {
+        match end {
+            SqpStatus::IterationLimit => self.iteration_limit(warm) < self.options.max_iterations,
+            SqpStatus::TimeBudgetSpent => true,
             _ => false,
         }
     }
@@ -566,19 +571,30 @@ impl Planner {
 /// An SQP end that IPOPT should retry: the iteration limit, a collapsed
 /// trust region, a failed QP, a non-finite simulation. Not a deadline or a
 /// locally infeasible problem (IPOPT would only spend longer on it).
-fn sqp_unfinished(status: SolveStatus) -> bool {
+fn sqp_unfinished(end: SqpStatus) -> bool {
     matches!(
-        status,
-        SolveStatus::MaximumIterationsExceeded
-            | SolveStatus::SearchDirectionTooSmall
-            | SolveStatus::ErrorInStepComputation
-            | SolveStatus::InvalidNumberDetected
+        end,
+        SqpStatus::IterationLimit
+            | SqpStatus::TrustRegionCollapsed
+            | SqpStatus::Qp(_)
+            | SqpStatus::EvaluationFailed
     )
 }
 
-/// One SQP solve from `start` (the epigraph layout's `[controls, s]`),
-/// reported in IPOPT's terms. A cold solve starts a fresh quasi-Newton
-/// matrix; a warm one shifts the last solve's.
+/// A solver's final point, in solver-independent terms.
+struct Solved {
+    status: PlanStatus,
+    solved_by: SolvedBy,
+    x: Vec<f64>,
+    multipliers: Multipliers,
+    objective: f64,
+    iterations: usize,
+    solve_time_s: f64,
+}
+
+/// One SQP solve from `start` (the epigraph layout's `[controls, s]`), with
+/// the SQP's own end. A cold solve starts a fresh quasi-Newton matrix; a
+/// warm one shifts the last solve's.
 fn sqp_solve(
     sqp: &mut Sqp,
     options: &PlannerOptions,
@@ -587,7 +603,7 @@ fn sqp_solve(
     start: &[f64],
     warm: bool,
     stops: SolveStops,
-) -> Solution {
+) -> (Solved, SqpStatus) {
     let started = Instant::now();
     if warm {
         sqp.shift();
@@ -597,16 +613,6 @@ fn sqp_solve(
     let mut u = start[..layout.controls].to_vec();
     let peak = warm.then(|| start[layout.epigraph_column()]);
     let (s, info) = sqp.solve(data, &mut u, peak, stops);
-    let status = match info.status {
-        SqpStatus::Converged => SolveStatus::Succeeded,
-        SqpStatus::LocallyInfeasible => SolveStatus::InfeasibleProblemDetected,
-        SqpStatus::IterationLimit => SolveStatus::MaximumIterationsExceeded,
-        SqpStatus::DeadlineExceeded => SolveStatus::DeadlineExceeded,
-        SqpStatus::TimeBudgetSpent => SolveStatus::MaximumCpuTimeExceeded,
-        SqpStatus::TrustRegionCollapsed => SolveStatus::SearchDirectionTooSmall,
-        SqpStatus::Qp(_) => SolveStatus::ErrorInStepComputation,
-        SqpStatus::EvaluationFailed => SolveStatus::InvalidNumberDetected,
-    };
     tracing::debug!(?info, "sqp solve");
     let mut x = u;
     x.push(if s.is_finite() {
@@ -614,8 +620,9 @@ fn sqp_solve(
     } else {
         options.verifier.slip_limit_deg
     });
-    Solution {
-        status,
+    let solved = Solved {
+        status: info.status.into(),
+        solved_by: SolvedBy::Sqp,
         x,
         multipliers: Multipliers {
             lower_bounds: vec![0.0; layout.variables],
@@ -625,7 +632,8 @@ fn sqp_solve(
         objective: s,
         iterations: info.iterations,
         solve_time_s: started.elapsed().as_secs_f64(),
-    }
+    };
+    (solved, info.status)
 }
 
 /// Moves a block `by` elements towards its start and repeats the last

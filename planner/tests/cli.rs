@@ -37,7 +37,7 @@ fn json_has_exactly_the_documented_fields() {
     expected.sort_unstable();
     assert_eq!(keys, expected);
     assert_eq!(v["feasible"], true);
-    assert_eq!(v["solve_status"], "succeeded");
+    assert_eq!(v["solve_status"], "converged");
     assert_eq!(v["dt_control_s"], 0.1);
     assert_eq!(v["initial_state"].as_array().unwrap().len(), 8);
     assert_eq!(v["controls_front_rad_s"].as_array().unwrap().len(), 30);

@@ -5,7 +5,7 @@
 
 use cis_core::road::{generate, RoadSpec};
 use cis_planner::{
-    IterationBudget, PlanError, Planner, PlannerOptions, SolveStatus, SolvedBy, TimeBudget,
+    IterationBudget, PlanError, PlanStatus, Planner, PlannerOptions, SolvedBy, TimeBudget,
 };
 
 fn options(budget: IterationBudget) -> PlannerOptions {
@@ -32,7 +32,7 @@ fn a_cold_solve_stops_at_its_budget_without_ipopt() {
         Err(PlanError::Infeasible { rejected, .. }) => rejected.info,
         Err(other) => panic!("{other}"),
     };
-    assert_eq!(info.status, SolveStatus::MaximumIterationsExceeded);
+    assert_eq!(info.status, PlanStatus::IterationLimit);
     assert_eq!(info.iterations, 3);
     assert_eq!(
         info.solved_by,
@@ -49,7 +49,7 @@ fn a_warm_solve_gets_the_warm_budget() {
     let cold = planner
         .solve(&scenario.initial_state, &scenario.tube, None)
         .expect("the cold solve converges within its budget");
-    assert_eq!(cold.info.status, SolveStatus::Succeeded);
+    assert_eq!(cold.info.status, PlanStatus::Converged);
     // From 100 ms along the plan, on the same tube: a warm solve.
     let state = cold.states[10];
     let info = match planner.solve(&state, &scenario.tube, Some(&cold)) {
@@ -77,7 +77,7 @@ fn a_warm_solve_stops_at_its_time_budget_after_one_iteration() {
     let cold = planner
         .solve(&scenario.initial_state, &scenario.tube, None)
         .expect("a cold solve has no time budget");
-    assert_eq!(cold.info.status, SolveStatus::Succeeded);
+    assert_eq!(cold.info.status, PlanStatus::Converged);
     assert!(cold.info.iterations > 1, "{}", cold.info.iterations);
     // Off the plan (a disturbed yaw rate), so that one iteration cannot converge.
     let mut state = cold.states[10];
@@ -88,7 +88,7 @@ fn a_warm_solve_stops_at_its_time_budget_after_one_iteration() {
         Err(other) => panic!("{other}"),
     };
     assert!(info.warm_started);
-    assert_eq!(info.status, SolveStatus::MaximumCpuTimeExceeded);
+    assert_eq!(info.status, PlanStatus::TimeBudgetSpent);
     assert_eq!(info.iterations, 1);
     assert_eq!(
         info.solved_by,
@@ -114,7 +114,7 @@ fn a_cold_solve_stops_at_its_own_time_budget() {
         Err(other) => panic!("{other}"),
     };
     assert!(!info.warm_started);
-    assert_eq!(info.status, SolveStatus::MaximumCpuTimeExceeded);
+    assert_eq!(info.status, PlanStatus::TimeBudgetSpent);
     assert_eq!(info.iterations, 1);
     assert_eq!(info.solved_by, SolvedBy::Sqp);
 }

@@ -5,7 +5,7 @@
 //! call the same obstacle distances feasible, at the same peak.
 
 use cis_core::road::{generate, RoadSpec};
-use cis_planner::{PlanError, Planner, PlannerOptions, SolveStatus, SolvedBy, SolverKind};
+use cis_planner::{PlanError, PlanStatus, Planner, PlannerOptions, SolvedBy, SolverKind};
 
 fn options(solver: SolverKind, four_wheel: bool) -> PlannerOptions {
     PlannerOptions::builder()
@@ -33,7 +33,7 @@ fn sqp_and_ipopt_reach_the_same_verified_peak() {
                 .solve(&scenario.initial_state, &scenario.tube, None)
                 .unwrap();
             assert!(plan.feasible(), "{solver:?}: {:?}", plan.verdict);
-            assert_eq!(plan.info.status, SolveStatus::Succeeded);
+            assert_eq!(plan.info.status, PlanStatus::Converged);
             if solver == SolverKind::Sqp {
                 assert_eq!(plan.info.solved_by, SolvedBy::Sqp);
                 // Far fewer than IPOPT's 30.
@@ -67,7 +67,7 @@ fn sqp_warm_solves_along_its_plan_converge_by_themselves() {
             .solve(&state, &scenario.tube, Some(&previous))
             .unwrap();
         assert!(plan.feasible());
-        assert_eq!(plan.info.status, SolveStatus::Succeeded);
+        assert_eq!(plan.info.status, PlanStatus::Converged);
         assert!(plan.info.warm_started);
         assert_eq!(plan.info.solved_by, SolvedBy::Sqp);
         // The plan re-solved from a state on it can only do as well or better.
@@ -116,7 +116,7 @@ fn sqp_and_ipopt_agree_where_plans_stop_existing() {
                     assert!(!rejected.feasible());
                     if solver == SolverKind::Sqp {
                         assert_eq!(rejected.info.solved_by, SolvedBy::Sqp, "{obstacle_m} m");
-                        assert_eq!(rejected.info.status, SolveStatus::InfeasibleProblemDetected);
+                        assert_eq!(rejected.info.status, PlanStatus::Infeasible);
                     }
                 }
                 (other, _) => panic!(

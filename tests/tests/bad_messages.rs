@@ -5,7 +5,9 @@
 use std::time::{Duration, Instant};
 
 use cis_core::road::{generate, RoadSpec};
-use cis_core::wire::{self, AuditRecord, CommandKind, CommandMsg, PlanMsg, StateMsg, TubeMsg};
+use cis_core::wire::{
+    self, AuditRecord, CommandKind, CommandMsg, PlanMsg, PlanStatus, StateMsg, TubeMsg,
+};
 use cis_core::VehicleParams;
 use cis_tests::Processes;
 use cis_transport::{services, Receiver, Sender};
@@ -401,7 +403,7 @@ fn the_bridge_forwards_only_valid_plans_and_audits() {
             301
         ],
         peak_slip_deg: 2.5,
-        solve_status: "succeeded".into(),
+        solve_status: PlanStatus::Converged,
         iterations: 12,
         solve_ns: 1,
         decision: cis_core::wire::DecisionRecord::cruise(),
@@ -420,7 +422,7 @@ fn the_bridge_forwards_only_valid_plans_and_audits() {
         cycle: 7,
         state_sequence: 5,
         kind: CommandKind::Plan,
-        solve_status: "succeeded".into(),
+        solve_status: PlanStatus::Converged,
         iterations: 12,
         warm_started: Some(true),
         feasible: Some(true),

@@ -45,7 +45,7 @@ fn perception_killed_in_real_time_the_planner_keeps_the_last_tube() {
     // (otherwise the tube would have aged past 500 ms within 5 cycles).
     let stale: Vec<&serde_json::Value> = audit
         .iter()
-        .filter(|l| l["solve_status"] == "stale_input")
+        .filter(|l| l["decision"]["decision"] == "no_input")
         .collect();
     assert!(stale.is_empty(), "stale-input fallbacks: {stale:?}");
     let after: Vec<&serde_json::Value> = audit[killed_after..].iter().collect();

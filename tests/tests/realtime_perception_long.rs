@@ -40,7 +40,7 @@ fn perception_gone_past_the_tube_age_bound_falls_back_then_recovers() {
     let outage = &audit[killed_after..restarted_after];
     let stale = outage
         .iter()
-        .filter(|l| l["solve_status"] == "stale_input")
+        .filter(|l| l["decision"]["decision"] == "no_input")
         .count();
     assert!(
         stale > 0,
@@ -49,7 +49,7 @@ fn perception_gone_past_the_tube_age_bound_falls_back_then_recovers() {
     assert!(
         outage
             .iter()
-            .filter(|l| l["solve_status"] == "stale_input")
+            .filter(|l| l["decision"]["decision"] == "no_input")
             .all(|l| l["kind"] == "fallback"),
         "{outage:?}"
     );

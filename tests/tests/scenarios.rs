@@ -2,7 +2,7 @@
 //! the independent verifier (re-simulation, exact max of every constraint).
 
 use cis_core::road::{generate, LaneChangeSide, RoadSpec, Scenario};
-use cis_planner::{Plan, PlanError, Planner, PlannerOptions, SolveStatus, SolvedBy};
+use cis_planner::{Plan, PlanError, PlanStatus, Planner, PlannerOptions, SolvedBy};
 
 fn scenario(spec: RoadSpec) -> Scenario {
     generate(&spec, &PlannerOptions::default().params).unwrap()
@@ -245,11 +245,11 @@ fn a_deadline_stops_the_solve_and_says_so() {
     match plan(options, RoadSpec::default()) {
         Ok(plan) => {
             // Only acceptable if the verifier accepted the iterate it stopped at.
-            assert_eq!(plan.info.status, SolveStatus::DeadlineExceeded);
+            assert_eq!(plan.info.status, PlanStatus::DeadlineExceeded);
             assert!(plan.verdict.feasible);
         }
         Err(PlanError::Infeasible { status, .. }) => {
-            assert_eq!(status, SolveStatus::DeadlineExceeded)
+            assert_eq!(status, PlanStatus::DeadlineExceeded)
         }
         Err(other) => panic!("unexpected error {other}"),
     }

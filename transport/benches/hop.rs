@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use cis_core::wire::{CommandKind, PlanMsg, StateMsg, WireMessage};
+use cis_core::wire::{CommandKind, PlanMsg, PlanStatus, StateMsg, WireMessage};
 use cis_transport::{monotonic_ns, services, Receiver, Sender};
 use iceoryx2::prelude::*;
 
@@ -38,7 +38,7 @@ fn plan(header: cis_core::wire::Header) -> PlanMsg {
         controls_rad_s: vec![[0.1, 0.0]; 30],
         states: vec![[1.0, 2.0, 0.1, 35.0, 0.5, -0.07, -0.006, 0.0]; 301],
         peak_slip_deg: 2.5,
-        solve_status: "succeeded".into(),
+        solve_status: PlanStatus::Converged,
         iterations: 30,
         solve_ns: 1,
         decision: cis_core::wire::DecisionRecord::cruise(),

@@ -324,7 +324,7 @@ impl Loop {
                 );
                 DecidedCycle {
                     command: cis_planner::mpc::CycleDecision::fallback(
-                        "stale_input",
+                        PlanStatus::NotSolved,
                         reason,
                         rates,
                     ),
@@ -332,7 +332,6 @@ impl Loop {
                         decision: DecisionKind::NoInput,
                         ..DecisionRecord::cruise()
                     },
-                    status: PlanStatus::NotSolved,
                 }
             }
         };
@@ -372,7 +371,7 @@ impl Loop {
                 controls_rad_s: plan.controls.clone(),
                 states: plan.states.clone(),
                 peak_slip_deg: plan.peak_slip_deg,
-                solve_status: decision.status.clone(),
+                solve_status: decision.status,
                 iterations: decision.iterations as u32,
                 solve_ns: (decision.solve_s * 1e9) as u64,
                 decision: decided.record.clone(),
@@ -384,7 +383,7 @@ impl Loop {
         let within =
             |limit: Duration| published_ns.saturating_sub(taken_ns) <= limit.as_nanos() as u64;
         let deadline_met =
-            decided.status != PlanStatus::DeadlineExceeded && deadline.is_none_or(within);
+            decided.status() != PlanStatus::DeadlineExceeded && deadline.is_none_or(within);
         span.record(
             "kind",
             format!("{:?}", decision.kind).to_lowercase().as_str(),
@@ -491,7 +490,7 @@ impl Loop {
             cycle: state.cycle,
             state_sequence: state.header.sequence,
             kind: decision.kind,
-            solve_status: decision.status.clone(),
+            solve_status: decision.status,
             iterations: decision.iterations as u32,
             warm_started: bool_of("warm_started"),
             feasible: bool_of("feasible"),
@@ -545,7 +544,7 @@ fn record_decision(span: &tracing::Span, record: &DecisionRecord) {
     for c in &record.candidates {
         // The span declares every side's fields; a name not declared is ignored.
         let key = |what: &str| format!("{}_{what}", c.side.name());
-        span.record(key("status").as_str(), name(&c.status).as_str());
+        span.record(key("status").as_str(), c.status.as_str());
         span.record(key("verified").as_str(), c.verified);
         if let Some(peak) = c.peak_slip_deg {
             span.record(key("peak_slip_deg").as_str(), peak);

@@ -85,8 +85,7 @@ impl std::fmt::Display for SolveStatus {
 }
 
 impl From<SolveStatus> for cis_core::wire::PlanStatus {
-    /// The solver-independent outcome (the SQP's ends are reported in
-    /// these terms too).
+    /// The solver-independent outcome.
     fn from(status: SolveStatus) -> Self {
         use cis_core::wire::PlanStatus as P;
         match status {
@@ -95,9 +94,8 @@ impl From<SolveStatus> for cis_core::wire::PlanStatus {
             | SolveStatus::FeasiblePointFound => P::Converged,
             SolveStatus::InfeasibleProblemDetected => P::Infeasible,
             SolveStatus::DeadlineExceeded => P::DeadlineExceeded,
-            SolveStatus::MaximumIterationsExceeded | SolveStatus::MaximumCpuTimeExceeded => {
-                P::IterationLimit
-            }
+            SolveStatus::MaximumIterationsExceeded => P::IterationLimit,
+            SolveStatus::MaximumCpuTimeExceeded => P::TimeBudgetSpent,
             _ => P::SolverFailed,
         }
     }

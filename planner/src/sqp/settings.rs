@@ -99,6 +99,23 @@ pub enum SqpStatus {
     EvaluationFailed,
 }
 
+impl From<SqpStatus> for cis_core::wire::PlanStatus {
+    /// The solver-independent outcome.
+    fn from(status: SqpStatus) -> Self {
+        use cis_core::wire::PlanStatus as P;
+        match status {
+            SqpStatus::Converged => P::Converged,
+            SqpStatus::LocallyInfeasible => P::Infeasible,
+            SqpStatus::IterationLimit => P::IterationLimit,
+            SqpStatus::DeadlineExceeded => P::DeadlineExceeded,
+            SqpStatus::TimeBudgetSpent => P::TimeBudgetSpent,
+            SqpStatus::TrustRegionCollapsed | SqpStatus::Qp(_) | SqpStatus::EvaluationFailed => {
+                P::SolverFailed
+            }
+        }
+    }
+}
+
 /// What a solve did.
 #[derive(Debug, Clone, Copy)]
 pub struct SqpInfo {
