@@ -246,13 +246,23 @@ fn scenario_list(base: &PlannerOptions, samples: usize) {
 fn decision_latency(samples: usize) {
     use cis_core::road::LaneChangeSide;
     use cis_core::wire::{CandidateSide, CandidateTube, Header, ObstacleTrack, TubeMsg};
-    use cis_planner::closed_loop::ControllerConfig;
+    use cis_planner::closed_loop::{
+        ControllerConfig, REAL_TIME_BUDGET, REAL_TIME_DEADLINE, REAL_TIME_DECISION_BUDGET,
+    };
     use cis_planner::decider::{BrakingSettings, Decider};
+    // The real-time process's bounds: its deadline and time budgets, with
+    // and without the decision's cap on each candidate (the same run, so
+    // compare the ratio).
     let config = ControllerConfig {
-        deadline: Some(std::time::Duration::from_millis(80)),
+        deadline: Some(REAL_TIME_DEADLINE),
+        time_budget: REAL_TIME_BUDGET,
         ..ControllerConfig::default()
     };
-    for obstacle_m in [55.0, 65.0] {
+    let caps = [None, Some(REAL_TIME_DECISION_BUDGET)];
+    for (obstacle_m, cap) in [55.0, 65.0]
+        .into_iter()
+        .flat_map(|m| caps.map(|cap| (m, cap)))
+    {
         let mut times_ms = Vec::new();
         let mut decided = String::new();
         for _ in 0..samples {
@@ -292,6 +302,7 @@ fn decision_latency(samples: usize) {
             };
             let mut decider =
                 Decider::new(|| config.build(), BrakingSettings::default()).expect("decider");
+            decider.set_decision_time_budget(cap);
             let started = Instant::now();
             let result = decider.cycle(0, &outside.initial_state, &message);
             times_ms.push(started.elapsed().as_secs_f64() * 1e3);
@@ -317,7 +328,7 @@ fn decision_latency(samples: usize) {
             percentile(&mut times_ms, 0.99),
         );
         println!(
-            "decision, obstacle {obstacle_m} m, outside + inside in parallel n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  ({decided})"
+            "decision, obstacle {obstacle_m} m, outside + inside in parallel, cap {cap:?}: n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  ({decided})"
         );
     }
 }

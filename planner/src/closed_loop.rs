@@ -56,6 +56,19 @@ pub enum LoopTiming {
     RealTime,
 }
 
+/// The real-time `planner` process's bound on each solve.
+pub const REAL_TIME_DEADLINE: Duration = Duration::from_millis(80);
+
+/// The real-time process's anytime bounds on a warm and a cold solve.
+pub const REAL_TIME_BUDGET: TimeBudget = TimeBudget {
+    warm: Some(Duration::from_millis(15)),
+    cold: Some(Duration::from_millis(60)),
+};
+
+/// The real-time process's cap on each candidate's cold solve while the
+/// decision is open ([`crate::decider::Decider::set_decision_time_budget`]).
+pub const REAL_TIME_DECISION_BUDGET: Duration = Duration::from_millis(15);
+
 /// The SQP iterations a cycle's solve may take (`--warm-iterations`,
 /// `--cold-iterations`), chosen on the D1 campaign (README, Real time).
 pub const DEFAULT_ITERATION_BUDGET: IterationBudget = IterationBudget { warm: 15, cold: 40 };

@@ -93,6 +93,10 @@ pub struct Decider {
     last_peak_deg: [Option<f64>; 3],
     /// The cycle's solve deadline, if any.
     deadline: Option<Duration>,
+    /// While no change is under way and several candidates are solved, the
+    /// cap on each one's cold-solve time: the first command waits for the
+    /// slowest candidate.
+    decision_time_budget: Option<Duration>,
 }
 
 /// With a change under way, the other candidates' share of the deadline:
@@ -125,6 +129,7 @@ impl Decider {
             followed: None,
             last_peak_deg: [None; 3],
             deadline: None,
+            decision_time_budget: None,
         })
     }
 
@@ -181,6 +186,24 @@ impl Decider {
         self.deadline = deadline;
         for (_, c) in &mut self.controllers {
             c.set_deadline(deadline);
+        }
+    }
+
+    /// Caps each candidate's cold solve while the decision is open (no
+    /// change under way, several candidates): at the cap the SQP's iterate
+    /// is verified and counts as that candidate's answer, so the first
+    /// command comes within the cap plus one verification. A candidate cut
+    /// there may lose the choice to a slower-converging better one;
+    /// `None` (the default) waits for every candidate.
+    pub fn set_decision_time_budget(&mut self, budget: Option<Duration>) {
+        self.decision_time_budget = budget;
+    }
+
+    fn apply_time_budgets(&mut self, candidates: usize) {
+        let open = self.under_way.is_none() && candidates > 1;
+        let cap = self.decision_time_budget.filter(|_| open);
+        for (_, c) in &mut self.controllers {
+            c.cap_cold_time_budget(cap);
         }
     }
 
@@ -308,6 +331,7 @@ impl Decider {
             return self.brake(cycle, margin);
         }
         self.apply_deadlines();
+        self.apply_time_budgets(message.candidates.len());
         let solved = self.solve_candidates(cycle, state, &message.candidates);
         let reports: Vec<CandidateReport> =
             solved.iter().map(|(s, d)| self.report(*s, d)).collect();

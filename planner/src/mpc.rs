@@ -82,6 +82,8 @@ pub struct MpcController {
     last_recovery: Option<(Plan, u64)>,
     triggered: bool,
     deadline: Option<Duration>,
+    /// The configured cold-solve time budget, before any cap.
+    cold_time_budget: Option<Duration>,
     /// The commands' history, the actuator's replay and the estimates.
     estimator: PlantEstimator,
 }
@@ -96,7 +98,9 @@ impl MpcController {
             options.robust.actuator_lag_s,
         );
         let deadline = options.max_solve_time;
+        let cold_time_budget = options.time_budget.cold;
         Self {
+            cold_time_budget,
             planner,
             last_verified: None,
             last_iterate: None,
@@ -189,6 +193,15 @@ impl MpcController {
     fn estimating(&self) -> bool {
         let estimation = self.planner.options().robust.estimation;
         estimation.friction || estimation.yaw_inertia || estimation.lag
+    }
+
+    /// Caps the cold solve's time budget (`None`: the configured budget).
+    pub fn cap_cold_time_budget(&mut self, cap: Option<Duration>) {
+        let budget = match (self.cold_time_budget, cap) {
+            (Some(own), Some(cap)) => Some(own.min(cap)),
+            (own, cap) => own.or(cap),
+        };
+        self.planner.set_cold_time_budget(budget);
     }
 
     /// Bounds each solve's time (the cycle's deadline).

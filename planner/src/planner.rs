@@ -190,6 +190,11 @@ impl Planner {
         &self.options
     }
 
+    /// Changes the anytime bound on a cold solve's wall time.
+    pub fn set_cold_time_budget(&mut self, budget: Option<std::time::Duration>) {
+        self.options.time_budget.cold = budget;
+    }
+
     /// Changes the bound on each solve's wall time.
     pub fn set_max_solve_time(&mut self, limit: Option<std::time::Duration>) {
         self.options.max_solve_time = limit;
