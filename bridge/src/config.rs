@@ -3,17 +3,30 @@
 //! Zenoh's own message gives the position but, for a wrong type, not the
 //! field, and prints it in `Debug` form.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A Zenoh config file that cannot be used, named by its path.
+#[derive(Debug, thiserror::Error)]
+#[error("zenoh config {}: {problem}", path.display())]
+pub struct ConfigError {
+    pub path: PathBuf,
+    /// What is wrong, with the line and the field where known.
+    pub problem: String,
+}
 
 /// Loads `path` as a Zenoh config.
-pub fn load(path: &Path) -> Result<zenoh::Config, String> {
-    let content = std::fs::read_to_string(path)
-        .map_err(|e| format!("zenoh config {}: cannot read: {e}", path.display()))?;
+pub fn load(path: &Path) -> Result<zenoh::Config, ConfigError> {
+    let refused = |problem: String| ConfigError {
+        path: path.to_path_buf(),
+        problem,
+    };
+    let content =
+        std::fs::read_to_string(path).map_err(|e| refused(format!("cannot read: {e}")))?;
     if let Some(problem) = explain(&content) {
-        return Err(format!("zenoh config {}: {problem}", path.display()));
+        return Err(refused(problem));
     }
     // Zenoh validates what serde alone does not (e.g. endpoint syntax).
-    zenoh::Config::from_file(path).map_err(|e| format!("zenoh config {}: {e}", path.display()))
+    zenoh::Config::from_file(path).map_err(|e| refused(e.to_string()))
 }
 
 /// What is wrong with a JSON5 Zenoh config, or `None` if it deserializes.

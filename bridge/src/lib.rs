@@ -16,6 +16,7 @@ pub mod foxglove;
 pub mod record;
 pub mod schema;
 
+use cis_cli::exit::Failure;
 use cis_core::wire::WIRE_VERSION;
 use zenoh::bytes::Encoding;
 use zenoh::Wait;
@@ -52,15 +53,53 @@ pub fn postcard_encoding(topic: &str) -> Encoding {
     Encoding::APPLICATION_OCTET_STREAM.with_schema(format!("postcard/cis/{topic}/v{WIRE_VERSION}"))
 }
 
+/// A vehicle id that is not one key-expression chunk.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("vehicle id {0:?} must be a non-empty key chunk without / * $ ? #")]
+pub struct VehicleIdError(pub String);
+
 /// Checks that a vehicle id is one key-expression chunk.
-pub fn check_vehicle_id(id: &str) -> Result<(), String> {
+pub fn check_vehicle_id(id: &str) -> Result<(), VehicleIdError> {
     if id.is_empty() || id.contains(['/', '*', '$', '?', '#']) {
-        Err(format!(
-            "vehicle id {id:?} must be a non-empty key chunk without / * $ ? #"
-        ))
+        Err(VehicleIdError(id.to_owned()))
     } else {
         Ok(())
     }
+}
+
+/// A Zenoh operation that failed, with what it was for. Zenoh's errors are
+/// boxed trait objects (no `Error` impl to chain): their text is kept.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what}: {reason}")]
+pub struct ZenohError {
+    pub what: String,
+    pub reason: String,
+}
+
+impl ZenohError {
+    pub fn new(what: impl Into<String>, reason: impl std::fmt::Display) -> Self {
+        Self {
+            what: what.into(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
+/// Why a session could not be opened: the user's config and endpoints
+/// (`Config`, `Setting`), or Zenoh itself (`Open`).
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    /// An endpoint or setting given on the command line that Zenoh refuses.
+    #[error("zenoh config {key} = {value}: {reason}")]
+    Setting {
+        key: &'static str,
+        value: String,
+        reason: String,
+    },
+    #[error("cannot open the zenoh session: {0}")]
+    Open(String),
 }
 
 /// Opens a Zenoh session from a config file plus endpoint overrides.
@@ -70,36 +109,71 @@ pub fn open_session(
     config: Option<&std::path::Path>,
     listen: &[String],
     connect: &[String],
-) -> Result<zenoh::Session, String> {
+) -> Result<zenoh::Session, SessionError> {
     let mut zconfig = match config {
         Some(path) => config::load(path)?,
         None => zenoh::Config::default(),
     };
-    let set = |zconfig: &mut zenoh::Config, path: &str, value: String| {
+    let set = |zconfig: &mut zenoh::Config, key: &'static str, value: String| {
         zconfig
-            .insert_json5(path, &value)
-            .map_err(|e| format!("zenoh config {path} = {value}: {e}"))
+            .insert_json5(key, &value)
+            .map_err(|e| SessionError::Setting {
+                key,
+                reason: e.to_string(),
+                value,
+            })
     };
+    // A list of strings always serialises.
+    let list = |endpoints: &[String]| serde_json::Value::from(endpoints.to_vec()).to_string();
     if config.is_none() {
         // Without a file: a peer, no multicast scouting (slow, and it fails in containers).
         set(&mut zconfig, "mode", "\"peer\"".into())?;
         set(&mut zconfig, "scouting/multicast/enabled", "false".into())?;
     }
     if !listen.is_empty() {
-        set(
-            &mut zconfig,
-            "listen/endpoints",
-            serde_json::to_string(listen).map_err(|e| e.to_string())?,
-        )?;
+        set(&mut zconfig, "listen/endpoints", list(listen))?;
     }
     if !connect.is_empty() {
-        set(
-            &mut zconfig,
-            "connect/endpoints",
-            serde_json::to_string(connect).map_err(|e| e.to_string())?,
-        )?;
+        set(&mut zconfig, "connect/endpoints", list(connect))?;
     }
     zenoh::open(zconfig)
         .wait()
-        .map_err(|e| format!("cannot open the zenoh session: {e}"))
+        .map_err(|e| SessionError::Open(e.to_string()))
+}
+
+// The exit code of each error, from its type (cis_cli::exit).
+impl From<VehicleIdError> for Failure {
+    fn from(error: VehicleIdError) -> Self {
+        Failure::input(error)
+    }
+}
+
+impl From<SessionError> for Failure {
+    /// The user's config and endpoints refuse the start; Zenoh failing to
+    /// open is the run's.
+    fn from(error: SessionError) -> Self {
+        match error {
+            SessionError::Config(_) | SessionError::Setting { .. } => Failure::input(error),
+            SessionError::Open(_) => Failure::runtime(error),
+        }
+    }
+}
+
+impl From<ZenohError> for Failure {
+    fn from(error: ZenohError) -> Self {
+        Failure::runtime(error)
+    }
+}
+
+impl From<record::RecordError> for Failure {
+    /// A recording that cannot start is the user's path; one that breaks
+    /// later is the run's.
+    fn from(error: record::RecordError) -> Self {
+        match error {
+            record::RecordError::Create { .. } | record::RecordError::Start { .. } => {
+                Failure::input(error)
+            }
+            _ => Failure::runtime(error),
+        }
+    }
 }

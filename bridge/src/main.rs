@@ -9,9 +9,13 @@ mod reverse;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use cis_bridge::{attachment, check_vehicle_id, json_key, key, open_session, postcard_encoding};
+use anyhow::anyhow;
+use cis_bridge::{
+    attachment, check_vehicle_id, json_key, key, open_session, postcard_encoding, ZenohError,
+};
+use cis_cli::exit::{Classify, Failure};
 use cis_core::wire::{self, AuditRecord, CommandMsg, PlanMsg, StateMsg, TubeMsg, WireMessage};
-use cis_transport::{services, Receiver};
+use cis_transport::{services, Receiver, TransportError};
 use clap::Parser;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
@@ -51,17 +55,39 @@ fn main() -> ExitCode {
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("bridge: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("bridge"),
+    }
+}
+
+/// A topic already published refuses the start asked for; any other
+/// transport failure is the run's.
+fn transport_failure(error: TransportError) -> Failure {
+    match error {
+        TransportError::TopicTaken { .. } => Failure::input(error),
+        _ => Failure::runtime(error),
+    }
+}
+
+/// Why a lane could not be made.
+#[derive(Debug, thiserror::Error)]
+enum LaneError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
+}
+
+fn lane_failure(error: LaneError) -> Failure {
+    match error {
+        LaneError::Transport(e) => transport_failure(e),
+        LaneError::Zenoh(e) => e.into(),
     }
 }
 
 /// One local topic forwarded to Zenoh.
 trait Lane {
     fn listener(&self) -> &Listener<ipc::Service>;
-    fn pump(&self) -> Result<(), String>;
+    fn pump(&self) -> Result<(), TransportError>;
 }
 
 struct TopicLane<M> {
@@ -78,38 +104,36 @@ impl<M: WireMessage + serde::Serialize> Lane for TopicLane<M> {
         self.receiver.listener()
     }
 
-    fn pump(&self) -> Result<(), String> {
+    fn pump(&self) -> Result<(), TransportError> {
         let mut failure = None;
-        self.receiver
-            .drain(|message| {
-                let header = *message.header();
-                if header.publisher_id == self.skip_publisher {
-                    return;
-                }
-                let attached = attachment::encode(&header);
-                if let Err(e) = self
-                    .postcard
-                    .put(wire::encode(&message))
-                    .attachment(attached.clone())
-                    .wait()
-                {
-                    failure = Some(format!("zenoh put on {}: {e}", self.topic));
-                }
-                if let Some(json) = &self.json {
-                    match serde_json::to_vec(&message) {
-                        Ok(bytes) => {
-                            if let Err(e) = json.put(bytes).attachment(attached).wait() {
-                                failure = Some(format!(
-                                    "zenoh put on the JSON mirror of {}: {e}",
-                                    self.topic
-                                ));
-                            }
+        self.receiver.drain(|message| {
+            let header = *message.header();
+            if header.publisher_id == self.skip_publisher {
+                return;
+            }
+            let attached = attachment::encode(&header);
+            if let Err(e) = self
+                .postcard
+                .put(wire::encode(&message))
+                .attachment(attached.clone())
+                .wait()
+            {
+                failure = Some(format!("zenoh put on {}: {e}", self.topic));
+            }
+            if let Some(json) = &self.json {
+                match serde_json::to_vec(&message) {
+                    Ok(bytes) => {
+                        if let Err(e) = json.put(bytes).attachment(attached).wait() {
+                            failure = Some(format!(
+                                "zenoh put on the JSON mirror of {}: {e}",
+                                self.topic
+                            ));
                         }
-                        Err(e) => tracing::warn!(topic = self.topic, %e, "cannot encode JSON"),
                     }
+                    Err(e) => tracing::warn!(topic = self.topic, %e, "cannot encode JSON"),
                 }
-            })
-            .map_err(|e| e.to_string())?;
+            }
+        })?;
         match failure {
             Some(message) => {
                 // A lost remote link must not stop the local loop: log and go on.
@@ -128,8 +152,8 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
     topic: &'static str,
     service: &'static str,
     skip_publisher: u32,
-) -> Result<Box<dyn Lane>, String> {
-    let receiver: Receiver<M> = Receiver::new(node, service).map_err(|e| e.to_string())?;
+) -> Result<Box<dyn Lane>, LaneError> {
+    let receiver: Receiver<M> = Receiver::new(node, service)?;
     // The 10 Hz topics (plan, audit, command, tube) wait for a slow
     // subscriber rather than drop; the 100 Hz state may drop under
     // congestion, which the sequence numbers then report.
@@ -143,7 +167,7 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
         .encoding(postcard_encoding(topic))
         .congestion_control(congestion)
         .wait()
-        .map_err(|e| format!("zenoh publisher for {topic}: {e}"))?;
+        .map_err(|e| ZenohError::new(format!("zenoh publisher for {topic}"), e))?;
     let json = if args.json_mirror {
         Some(
             session
@@ -151,7 +175,7 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
                 .encoding(Encoding::APPLICATION_JSON)
                 .congestion_control(congestion)
                 .wait()
-                .map_err(|e| format!("zenoh JSON publisher for {topic}: {e}"))?,
+                .map_err(|e| ZenohError::new(format!("zenoh JSON publisher for {topic}"), e))?,
         )
     } else {
         None
@@ -165,7 +189,7 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
     }))
 }
 
-fn run(args: &Args) -> Result<(), String> {
+fn run(args: &Args) -> Result<(), Failure> {
     check_vehicle_id(&args.vehicle_id)?;
     let session = open_session(args.zenoh_config.as_deref(), &args.listen, &[])?;
     let reverse_publisher = std::process::id() | 0x8000_0000;
@@ -178,7 +202,7 @@ fn run(args: &Args) -> Result<(), String> {
 
     let _schemas = cis_bridge::schema::serve(&session, &args.vehicle_id)?;
 
-    let node = cis_transport::create_node("bridge").map_err(|e| e.to_string())?;
+    let node = cis_transport::create_node("bridge").map_err(transport_failure)?;
     let lanes: Vec<Box<dyn Lane>> = vec![
         lane::<StateMsg>(
             &node,
@@ -187,7 +211,8 @@ fn run(args: &Args) -> Result<(), String> {
             "state",
             services::STATE,
             reverse_publisher,
-        )?,
+        )
+        .map_err(lane_failure)?,
         lane::<TubeMsg>(
             &node,
             &session,
@@ -195,7 +220,8 @@ fn run(args: &Args) -> Result<(), String> {
             "tube",
             services::TUBE,
             reverse_publisher,
-        )?,
+        )
+        .map_err(lane_failure)?,
         lane::<CommandMsg>(
             &node,
             &session,
@@ -203,7 +229,8 @@ fn run(args: &Args) -> Result<(), String> {
             "command",
             services::COMMAND,
             reverse_publisher,
-        )?,
+        )
+        .map_err(lane_failure)?,
         lane::<PlanMsg>(
             &node,
             &session,
@@ -211,7 +238,8 @@ fn run(args: &Args) -> Result<(), String> {
             "plan",
             services::PLAN,
             reverse_publisher,
-        )?,
+        )
+        .map_err(lane_failure)?,
         lane::<AuditRecord>(
             &node,
             &session,
@@ -219,7 +247,8 @@ fn run(args: &Args) -> Result<(), String> {
             "audit",
             services::AUDIT,
             reverse_publisher,
-        )?,
+        )
+        .map_err(lane_failure)?,
         // What a remote command did: the sim's echo of each one it applied.
         lane::<CommandMsg>(
             &node,
@@ -228,19 +257,22 @@ fn run(args: &Args) -> Result<(), String> {
             "remote_applied",
             services::REMOTE_APPLIED,
             reverse_publisher,
-        )?,
+        )
+        .map_err(lane_failure)?,
     ];
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
-        .map_err(|e| format!("waitset: {e:?}"))?;
+        .map_err(|e| anyhow!("waitset: {e:?}"))
+        .runtime()?;
     let guards = lanes
         .iter()
         .map(|l| {
             waitset
                 .attach_notification(l.listener())
-                .map_err(|e| format!("waitset attach: {e:?}"))
+                .map_err(|e| anyhow!("waitset attach: {e:?}"))
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect::<Result<Vec<_>, _>>()
+        .runtime()?;
     tracing::info!(vehicle = %args.vehicle_id, json_mirror = args.json_mirror, allow_remote = ?args.allow_remote, zid = %session.zid(), "bridge forwards cis/* to zenoh");
     let mut failure = None;
     let result = waitset.wait_and_process(|id| {
@@ -254,15 +286,15 @@ fn run(args: &Args) -> Result<(), String> {
         }
         CallbackProgression::Continue
     });
-    if let Some(message) = failure {
-        return Err(message);
+    if let Some(error) = failure {
+        return Err(Failure::runtime(error));
     }
-    let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
+    let outcome = result.map_err(|e| anyhow!("waitset: {e:?}")).runtime()?;
     tracing::info!(?outcome, "bridge stops");
     drop(guards);
     drop(lanes);
     session
         .close()
         .wait()
-        .map_err(|e| format!("zenoh close: {e}"))
+        .map_err(|e| ZenohError::new("zenoh close", e).into())
 }

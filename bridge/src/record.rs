@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use cis_core::model::slip_angles_rad;
 use cis_core::wire::{PlanMsg, StateMsg, TubeMsg};
@@ -40,18 +40,49 @@ pub struct SlipSample {
     pub delta_f_deg: f64,
 }
 
-fn json_of<T: serde::Serialize>(value: &T) -> Result<serde_json::Value, String> {
-    serde_json::to_value(value).map_err(|e| format!("mcap: JSON of a message: {e}"))
+/// Why a recording failed. The causes are in the messages, not `source`s,
+/// so that a chain prints each once.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("cannot create {}: {cause}", path.display())]
+    Create {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
+    #[error("mcap {}: {cause}", path.display())]
+    Start {
+        path: PathBuf,
+        cause: mcap::McapError,
+    },
+    #[error("mcap: no schema for topic {0:?}")]
+    NoSchema(String),
+    /// Writing a schema, a channel or a message, or finishing the file.
+    #[error("mcap {what}: {cause}")]
+    Write {
+        what: &'static str,
+        cause: mcap::McapError,
+    },
+    #[error("mcap: JSON of a message: {0}")]
+    Json(String),
+}
+
+fn json_of<T: serde::Serialize>(value: &T) -> Result<serde_json::Value, RecordError> {
+    serde_json::to_value(value).map_err(|e| RecordError::Json(e.to_string()))
 }
 
 impl Recorder {
-    pub fn create(path: &Path, vehicle_id: &str) -> Result<Self, String> {
-        let file =
-            File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    pub fn create(path: &Path, vehicle_id: &str) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|cause| RecordError::Create {
+            path: path.to_path_buf(),
+            cause,
+        })?;
         let options = mcap::WriteOptions::new().compression(None).profile("");
         let writer = options
             .create(BufWriter::new(file))
-            .map_err(|e| format!("mcap {}: {e}", path.display()))?;
+            .map_err(|cause| RecordError::Start {
+                path: path.to_path_buf(),
+                cause,
+            })?;
         Ok(Self {
             writer,
             channels: BTreeMap::new(),
@@ -61,12 +92,12 @@ impl Recorder {
         })
     }
 
-    fn channel(&mut self, topic: &str) -> Result<u16, String> {
+    fn channel(&mut self, topic: &str) -> Result<u16, RecordError> {
         if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
-        let schema = schema::topic_schema(topic)
-            .ok_or_else(|| format!("mcap: no schema for topic {topic:?}"))?;
+        let schema =
+            schema::topic_schema(topic).ok_or_else(|| RecordError::NoSchema(topic.to_owned()))?;
         let schema_id = self
             .writer
             .add_schema(
@@ -74,7 +105,10 @@ impl Recorder {
                 "jsonschema",
                 schema::file_text(&schema).as_bytes(),
             )
-            .map_err(|e| format!("mcap schema: {e}"))?;
+            .map_err(|cause| RecordError::Write {
+                what: "schema",
+                cause,
+            })?;
         let id = self
             .writer
             .add_channel(
@@ -83,7 +117,10 @@ impl Recorder {
                 "json",
                 &BTreeMap::new(),
             )
-            .map_err(|e| format!("mcap channel: {e}"))?;
+            .map_err(|cause| RecordError::Write {
+                what: "channel",
+                cause,
+            })?;
         self.channels.insert(topic.to_owned(), id);
         Ok(id)
     }
@@ -95,7 +132,7 @@ impl Recorder {
         message: &serde_json::Value,
         published_ns: u64,
         received_ns: u64,
-    ) -> Result<(), String> {
+    ) -> Result<(), RecordError> {
         let channel_id = self.channel(topic)?;
         self.sequence += 1;
         let header = mcap::records::MessageHeader {
@@ -106,12 +143,15 @@ impl Recorder {
         };
         self.writer
             .write_to_known_channel(&header, message.to_string().as_bytes())
-            .map_err(|e| format!("mcap write: {e}"))
+            .map_err(|cause| RecordError::Write {
+                what: "write",
+                cause,
+            })
     }
 
     /// Records a state and its derived slip angles.
-    pub fn record_state(&mut self, state: &StateMsg, received_ns: u64) -> Result<(), String> {
-        let value = serde_json::to_value(state).map_err(|e| e.to_string())?;
+    pub fn record_state(&mut self, state: &StateMsg, received_ns: u64) -> Result<(), RecordError> {
+        let value = json_of(state)?;
         self.record("state", &value, state.header.stamp_ns, received_ns)?;
         let [alpha_f, alpha_r] = slip_angles_rad(&VehicleParams::default(), &state.state);
         let slip = SlipSample {
@@ -122,7 +162,7 @@ impl Recorder {
             alpha_r_deg: alpha_r.to_degrees(),
             delta_f_deg: state.state[6].to_degrees(),
         };
-        let slip = serde_json::to_value(slip).map_err(|e| e.to_string())?;
+        let slip = json_of(&slip)?;
         self.record(
             schema::SLIP_CHANNEL,
             &slip,
@@ -141,7 +181,7 @@ impl Recorder {
     }
 
     /// Records a tube and its edges in the scene.
-    pub fn record_tube(&mut self, tube: &TubeMsg, received_ns: u64) -> Result<(), String> {
+    pub fn record_tube(&mut self, tube: &TubeMsg, received_ns: u64) -> Result<(), RecordError> {
         let stamp_ns = tube.header.stamp_ns;
         self.record("tube", &json_of(tube)?, stamp_ns, received_ns)?;
         let scene = json_of(&foxglove::tube_scene(tube))?;
@@ -149,17 +189,20 @@ impl Recorder {
     }
 
     /// Records a plan and its predicted path in the scene.
-    pub fn record_plan(&mut self, plan: &PlanMsg, received_ns: u64) -> Result<(), String> {
+    pub fn record_plan(&mut self, plan: &PlanMsg, received_ns: u64) -> Result<(), RecordError> {
         let stamp_ns = plan.header.stamp_ns;
         self.record("plan", &json_of(plan)?, stamp_ns, received_ns)?;
         let scene = json_of(&foxglove::plan_scene(plan))?;
         self.record(schema::SCENE_CHANNEL, &scene, stamp_ns, received_ns)
     }
 
-    pub fn finish(mut self) -> Result<(), String> {
+    pub fn finish(mut self) -> Result<(), RecordError> {
         self.writer
             .finish()
             .map(|_| ())
-            .map_err(|e| format!("mcap finish: {e}"))
+            .map_err(|cause| RecordError::Write {
+                what: "finish",
+                cause,
+            })
     }
 }

@@ -8,10 +8,20 @@
 
 use std::thread::JoinHandle;
 
+use cis_bridge::ZenohError;
 use cis_core::wire::{self, CommandMsg, StateMsg, TubeMsg, WireMessage};
-use cis_transport::{services, Sender};
+use cis_transport::{services, Sender, TransportError};
 use zenoh::sample::Locality;
 use zenoh::Wait;
+
+/// Why a remote lane stopped (logged: the local loop goes on).
+#[derive(Debug, thiserror::Error)]
+enum LaneError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error("remote {0} is not supported")]
+    Unsupported(String),
+}
 
 pub struct ReverseLanes {
     _threads: Vec<JoinHandle<()>>,
@@ -22,7 +32,7 @@ pub fn start(
     vehicle_id: &str,
     topics: &[String],
     publisher_id: u32,
-) -> Result<ReverseLanes, String> {
+) -> Result<ReverseLanes, ZenohError> {
     let mut threads = Vec::new();
     for topic in topics {
         let subscriber = session
@@ -30,7 +40,7 @@ pub fn start(
             // Not our own puts: only samples from other peers.
             .allowed_origin(Locality::Remote)
             .wait()
-            .map_err(|e| format!("zenoh subscriber for remote {topic}: {e}"))?;
+            .map_err(|e| ZenohError::new(format!("zenoh subscriber for remote {topic}"), e))?;
         let topic = topic.clone();
         tracing::warn!(%topic, "remote peers may publish {topic} into this vehicle");
         let thread = std::thread::Builder::new()
@@ -43,13 +53,13 @@ pub fn start(
                     "command" => {
                         forward::<CommandMsg>(&subscriber, services::REMOTE_COMMAND, publisher_id)
                     }
-                    other => Err(format!("remote {other} is not supported")),
+                    other => Err(LaneError::Unsupported(other.to_owned())),
                 };
                 if let Err(e) = result {
                     tracing::error!(%topic, "remote lane stopped: {e}");
                 }
             })
-            .map_err(|e| format!("thread: {e}"))?;
+            .map_err(|e| ZenohError::new("thread", e))?;
         threads.push(thread);
     }
     Ok(ReverseLanes { _threads: threads })
@@ -61,10 +71,9 @@ fn forward<M: WireMessage>(
     >,
     service: &'static str,
     publisher_id: u32,
-) -> Result<(), String> {
-    let node = cis_transport::create_node("bridge-remote").map_err(|e| e.to_string())?;
-    let mut sender: Sender<M> =
-        Sender::new(&node, service, publisher_id).map_err(|e| e.to_string())?;
+) -> Result<(), LaneError> {
+    let node = cis_transport::create_node("bridge-remote")?;
+    let mut sender: Sender<M> = Sender::new(&node, service, publisher_id)?;
     let mut rejected = 0u64;
     let mut gate = cis_core::wire::SequenceGate::default();
     while let Ok(sample) = subscriber.recv() {
@@ -85,7 +94,7 @@ fn forward<M: WireMessage>(
                 // remote host's CLOCK_MONOTONIC means nothing here, and the
                 // local staleness checks need a local stamp.
                 *message.header_mut() = sender.next_header();
-                sender.send(&message).map_err(|e| e.to_string())?;
+                sender.send(&message)?;
             }
             Err(error) => {
                 rejected += 1;

@@ -3,7 +3,7 @@
 //! MCAP channel schemas and served on `cis/<id>/schema/<topic>`. This is
 //! the one place that maps a topic to its type.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use cis_core::wire::{AuditRecord, CommandMsg, PlanMsg, StateMsg, TubeMsg, WIRE_VERSION};
 use schemars::generate::SchemaSettings;
@@ -14,6 +14,7 @@ use zenoh::key_expr::KeyExpr;
 use zenoh::Wait;
 
 use crate::record::SlipSample;
+use crate::ZenohError;
 
 /// The command that rewrites the committed schemas from the types.
 pub const REGENERATE: &str =
@@ -94,13 +95,28 @@ pub fn file_name(topic: &str) -> String {
     format!("{topic}.schema.json")
 }
 
+/// A schema directory or file that cannot be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("cannot create {}: {cause}", dir.display())]
+    Dir { dir: PathBuf, cause: std::io::Error },
+    #[error("cannot write {}: {cause}", path.display())]
+    File {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
+}
+
 /// Writes every schema into `dir` (created if missing).
-pub fn write_dir(dir: &Path) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+pub fn write_dir(dir: &Path) -> Result<(), WriteError> {
+    std::fs::create_dir_all(dir).map_err(|cause| WriteError::Dir {
+        dir: dir.to_path_buf(),
+        cause,
+    })?;
     for (topic, schema) in all() {
         let path = dir.join(file_name(topic));
         std::fs::write(&path, file_text(&schema))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            .map_err(|cause| WriteError::File { path, cause })?;
     }
     Ok(())
 }
@@ -135,16 +151,16 @@ pub fn stale_files(dir: &Path) -> Vec<String> {
 pub fn serve(
     session: &zenoh::Session,
     vehicle_id: &str,
-) -> Result<zenoh::query::Queryable<()>, String> {
+) -> Result<zenoh::query::Queryable<()>, ZenohError> {
     let replies = crate::TOPICS
         .iter()
         .map(|topic| {
             let key = KeyExpr::try_from(crate::schema_key(vehicle_id, topic))
-                .map_err(|e| format!("schema key of {topic}: {e}"))?;
+                .map_err(|e| ZenohError::new(format!("schema key of {topic}"), e))?;
             let text = file_text(&topic_schema(topic).expect("every topic has a schema"));
             Ok((key, text))
         })
-        .collect::<Result<Vec<(KeyExpr<'static>, String)>, String>>()?;
+        .collect::<Result<Vec<(KeyExpr<'static>, String)>, ZenohError>>()?;
     session
         .declare_queryable(crate::schema_key(vehicle_id, "*"))
         .callback(move |query| {
@@ -162,7 +178,7 @@ pub fn serve(
             }
         })
         .wait()
-        .map_err(|e| format!("zenoh schema queryable: {e}"))
+        .map_err(|e| ZenohError::new("zenoh schema queryable", e))
 }
 
 #[cfg(test)]

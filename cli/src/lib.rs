@@ -3,5 +3,6 @@
 //! of the road flags, so that each binary's `--help` and log read alike.
 //! No middleware: the `cis` CLI uses it too.
 
+pub mod exit;
 pub mod logging;
 pub mod road;

@@ -6,17 +6,28 @@
 //! range check (which names the flag) then applies to plain numbers and
 //! durations alike.
 
+/// A time flag's value that is neither a number nor a duration (clap
+/// prefixes it with the flag and the value).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("neither a number nor a duration such as 80ms or 0.5s ({reason})")]
+pub struct DurationError {
+    /// The text given.
+    pub value: String,
+    /// Why humantime refused it.
+    pub reason: String,
+}
+
 /// A clap value parser for a flag in milliseconds.
-pub fn millis(value: &str) -> Result<f64, String> {
+pub fn millis(value: &str) -> Result<f64, DurationError> {
     in_unit(value, 1e-3)
 }
 
 /// A clap value parser for a flag in seconds.
-pub fn seconds(value: &str) -> Result<f64, String> {
+pub fn seconds(value: &str) -> Result<f64, DurationError> {
     in_unit(value, 1.0)
 }
 
-fn in_unit(value: &str, unit_s: f64) -> Result<f64, String> {
+fn in_unit(value: &str, unit_s: f64) -> Result<f64, DurationError> {
     let text = value.trim();
     // A plain number (also NaN, infinities, negatives: the range check
     // that names the flag refuses them).
@@ -25,7 +36,10 @@ fn in_unit(value: &str, unit_s: f64) -> Result<f64, String> {
     }
     humantime::parse_duration(text)
         .map(|d| d.as_secs_f64() / unit_s)
-        .map_err(|e| format!("neither a number nor a duration such as 80ms or 0.5s ({e})"))
+        .map_err(|e| DurationError {
+            value: value.to_owned(),
+            reason: e.to_string(),
+        })
 }
 
 #[cfg(test)]
@@ -50,7 +64,8 @@ mod tests {
     fn anything_else_is_an_error_that_shows_the_expected_form() {
         for bad in ["80 parsecs", "ms", "", "-5ms", "1e400x"] {
             let error = millis(bad).unwrap_err();
-            assert!(error.contains("80ms or 0.5s"), "{bad}: {error}");
+            assert_eq!(error.value, bad);
+            assert!(error.to_string().contains("80ms or 0.5s"), "{bad}: {error}");
         }
     }
 }

@@ -6,31 +6,47 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
+use cis_cli::exit::{Classify, Failure};
 use cis_cli::road::{RoadArgs, Side, SideArgs};
+use cis_core::jitter::JitterError;
 use cis_core::jitter::JitterSettings;
 use cis_core::road::RoadSpec;
 use cis_core::wire::{StateMsg, TubeMsg};
-use cis_transport::{services, Receiver, Sender};
+use cis_transport::{services, Receiver, Sender, TransportError};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
 use perception_stub::traffic::{arc_along_host, CarOnRoad, OtherVehicle, Traffic};
 use perception_stub::{check_ranges, read_scenario, InputNames, TrafficNames, TubeSchedule};
 
+/// A `--vehicle` value that does not parse (clap names the flag).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{text}`: {problem}")]
+struct VehicleFlagError {
+    /// The value as given.
+    text: String,
+    problem: String,
+}
+
 /// `LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]`, e.g. `outside:-20:40`.
-fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
+fn parse_vehicle(text: &str) -> Result<OtherVehicle, VehicleFlagError> {
+    let refused = |problem: String| VehicleFlagError {
+        text: text.to_owned(),
+        problem,
+    };
     let parts: Vec<&str> = text.split(':').collect();
     if !(3..=5).contains(&parts.len()) {
-        return Err(format!(
-            "`{text}`: expected LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]"
+        return Err(refused(
+            "expected LANE:POSITION_M:SPEED_M_S[:LENGTH_M[:APPEARS_S]]".to_owned(),
         ));
     }
     let lane = Side::from_str(parts[0], true)
-        .map_err(|_| format!("`{text}`: lane `{}` is not outside or inside", parts[0]))?
+        .map_err(|_| refused(format!("lane `{}` is not outside or inside", parts[0])))?
         .into();
     let number = |i: usize, what: &str| {
         parts[i]
             .parse::<f64>()
-            .map_err(|e| format!("`{text}`: {what} `{}`: {e}", parts[i]))
+            .map_err(|e| refused(format!("{what} `{}`: {e}", parts[i])))
     };
     Ok(OtherVehicle {
         lane,
@@ -45,6 +61,33 @@ fn parse_vehicle(text: &str) -> Result<OtherVehicle, String> {
             _ => 0.0,
         },
     })
+}
+
+/// A topic already published refuses the start asked for; any other
+/// transport failure is the run's.
+fn transport_failure(error: TransportError) -> Failure {
+    match error {
+        TransportError::TopicTaken { .. } => Failure::input(error),
+        _ => Failure::runtime(error),
+    }
+}
+
+/// A jitter flag's error, named by the flag the user typed, not the field.
+fn jitter_flag_error(error: JitterError) -> anyhow::Error {
+    match error {
+        JitterError::Sigma {
+            field,
+            value,
+            max_m,
+        } => {
+            let flag = match field {
+                "edge_sigma_m" => "--edge-jitter",
+                _ => "--obstacle-jitter",
+            };
+            anyhow::anyhow!("jitter {flag} must be in [0, {max_m}] m, got {value}")
+        }
+        other => other.into(),
+    }
 }
 
 /// Publish the drivable tube of the seed road (or a variant) over iceoryx2.
@@ -130,14 +173,11 @@ fn main() -> ExitCode {
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("perception-stub: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("perception-stub"),
     }
 }
 
-fn run(args: &Args) -> Result<(), String> {
+fn run(args: &Args) -> Result<(), Failure> {
     let mut spec = RoadSpec {
         radius_m: args.road.radius_m(),
         turn: args.road.turn.into(),
@@ -152,13 +192,7 @@ fn run(args: &Args) -> Result<(), String> {
         obstacle_sigma_m: args.obstacle_jitter,
         seed: args.jitter_seed,
     };
-    if let Err(e) = jitter.check() {
-        // Name the flag, not the field: the user typed the flag.
-        return Err(e
-            .to_string()
-            .replace("edge_sigma_m", "--edge-jitter")
-            .replace("obstacle_sigma_m", "--obstacle-jitter"));
-    }
+    jitter.check().map_err(jitter_flag_error).input()?;
     let mut names = InputNames::default();
     let mut traffic = Traffic {
         lanes: if args.lanes.is_empty() {
@@ -171,7 +205,7 @@ fn run(args: &Args) -> Result<(), String> {
     };
     let mut traffic_names = TrafficNames::default();
     if let Some(path) = &args.scenario_file {
-        let scenario = read_scenario(path).map_err(|e| e.to_string())?;
+        let scenario = read_scenario(path).input()?;
         scenario.road.apply(&mut spec);
         appears_s = scenario.obstacle_appears_s;
         let key = |key: &str| format!("scenario file {}: {key}", path.display());
@@ -203,41 +237,44 @@ fn run(args: &Args) -> Result<(), String> {
         scenario.jitter.apply(&mut jitter);
         jitter
             .check()
-            .map_err(|e| format!("scenario file {}: {e}", path.display()))?;
+            .with_context(|| format!("scenario file {}", path.display()))
+            .input()?;
     }
     // Before anything is generated: a huge obstacle distance would allocate
     // a tube of that length.
-    check_ranges(&spec, appears_s, &names).map_err(|e| e.to_string())?;
+    check_ranges(&spec, appears_s, &names).input()?;
     let schedule = TubeSchedule::new(&spec, appears_s)
         .and_then(|s| s.with_traffic(traffic, &traffic_names))
         .and_then(|s| s.with_jitter(jitter))
-        .map_err(|e| e.to_string())?;
+        .input()?;
     if args.print_json {
-        let json = serde_json::to_string(schedule.with_obstacle()).map_err(|e| e.to_string())?;
+        let json = serde_json::to_string(schedule.with_obstacle()).runtime()?;
         println!("{json}");
         return Ok(());
     }
 
-    args.realtime.check().map_err(|e| e.to_string())?;
-    let node = cis_transport::create_node("perception-stub").map_err(|e| e.to_string())?;
+    args.realtime.check().input()?;
+    let node = cis_transport::create_node("perception-stub").map_err(transport_failure)?;
     let mut tubes: Sender<TubeMsg> = Sender::new(
         &node,
         services::TUBE,
         args.publisher_id.unwrap_or_else(std::process::id),
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(transport_failure)?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
-        .map_err(|e| format!("waitset: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
+        .runtime()?;
     // Real-time mode before the state subscriber says "ready" (see planner).
-    args.realtime.apply().map_err(|e| e.to_string())?;
+    args.realtime.apply().input()?;
     // The state subscriber comes last: once it is connected, this process is
     // ready (vehicle-sim --wait-for names it).
     let states: Receiver<StateMsg> =
-        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
+        Receiver::new(&node, services::STATE).map_err(transport_failure)?;
     let _guard = waitset
         .attach_notification(states.listener())
-        .map_err(|e| format!("waitset attach: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))
+        .runtime()?;
     tracing::info!(
         appears_s,
         edge_jitter_m = jitter.edge_sigma_m,
@@ -257,7 +294,7 @@ fn run(args: &Args) -> Result<(), String> {
                 cycle_states.push(s);
             }
         }) {
-            failure = Some(e.to_string());
+            failure = Some(e);
             return CallbackProgression::Stop;
         }
         for state in cycle_states {
@@ -291,7 +328,7 @@ fn run(args: &Args) -> Result<(), String> {
                 obstacle: perceived.obstacle,
             };
             if let Err(e) = tubes.send(&message) {
-                failure = Some(e.to_string());
+                failure = Some(e);
                 return CallbackProgression::Stop;
             }
             tracing::debug!(
@@ -303,14 +340,52 @@ fn run(args: &Args) -> Result<(), String> {
         }
         CallbackProgression::Continue
     });
-    if let Some(message) = failure {
-        return Err(message);
+    if let Some(error) = failure {
+        return Err(Failure::runtime(error));
     }
-    match result {
-        Ok(outcome) => {
-            tracing::info!(?outcome, jitter_failures, "perception-stub stops");
-            Ok(())
+    let outcome = result
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
+        .runtime()?;
+    tracing::info!(?outcome, jitter_failures, "perception-stub stops");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The flag was once put in by replacing the field's name in the text;
+    /// now by the error's field: the same message.
+    #[test]
+    fn a_bad_jitter_names_the_flag_as_the_text_replacement_did() {
+        for (edge_sigma_m, obstacle_sigma_m, flag) in [
+            (-1.0, 0.0, "--edge-jitter"),
+            (0.0, 50.0, "--obstacle-jitter"),
+        ] {
+            let jitter = JitterSettings {
+                edge_sigma_m,
+                obstacle_sigma_m,
+                seed: 0,
+            };
+            let error = jitter.check().unwrap_err();
+            let by_text = error
+                .to_string()
+                .replace("edge_sigma_m", "--edge-jitter")
+                .replace("obstacle_sigma_m", "--obstacle-jitter");
+            let message = jitter_flag_error(error).to_string();
+            assert_eq!(message, by_text);
+            assert!(message.contains(flag), "{message}");
         }
-        Err(e) => Err(format!("waitset: {e:?}")),
+    }
+
+    #[test]
+    fn a_bad_vehicle_names_the_value() {
+        let error = parse_vehicle("left:0:30").unwrap_err();
+        assert_eq!(error.text, "left:0:30");
+        assert_eq!(
+            error.to_string(),
+            "`left:0:30`: lane `left` is not outside or inside"
+        );
+        assert!(parse_vehicle("outside:-20:40").is_ok());
     }
 }

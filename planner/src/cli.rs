@@ -101,7 +101,7 @@ impl RobustArgs {
 
     /// The iteration budget these arguments give (`None`: unbounded), or an
     /// error naming the flag.
-    pub fn iteration_budget(&self) -> Result<Option<IterationBudget>, String> {
+    pub fn iteration_budget(&self) -> Result<Option<IterationBudget>, FlagRangeError> {
         if self.warm_iterations == 0 {
             return Ok(None);
         }
@@ -110,7 +110,11 @@ impl RobustArgs {
             ("--cold-iterations", self.cold_iterations),
         ] {
             if !(1..=500).contains(&n) {
-                return Err(format!("{flag} must be in [1, 500], got {n}"));
+                return Err(FlagRangeError {
+                    flag,
+                    value: n.to_string(),
+                    range: "[1, 500]".into(),
+                });
             }
         }
         Ok(Some(IterationBudget {
@@ -120,7 +124,7 @@ impl RobustArgs {
     }
 
     /// The options these arguments give, or an error naming the flag.
-    pub fn options(&self) -> Result<RobustOptions, String> {
+    pub fn options(&self) -> Result<RobustOptions, FlagRangeError> {
         let checks = [
             ("--tube-margin", self.tube_margin, 1.0),
             ("--margin-growth", self.margin_growth, 3.0),
@@ -130,7 +134,11 @@ impl RobustArgs {
         ];
         for (flag, value, max) in checks {
             if !(value.is_finite() && (0.0..=max).contains(&value)) {
-                return Err(format!("{flag} must be in [0, {max}], got {value}"));
+                return Err(FlagRangeError {
+                    flag,
+                    value: value.to_string(),
+                    range: format!("[0, {max}]"),
+                });
             }
         }
         let mut options = match self.robust {
@@ -150,6 +158,17 @@ impl RobustArgs {
         }
         Ok(options)
     }
+}
+
+/// A flag's value out of its range.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{flag} must be in {range}, got {value}")]
+pub struct FlagRangeError {
+    pub flag: &'static str,
+    /// The value as given (after unit conversion).
+    pub value: String,
+    /// The accepted range, e.g. `[1, 500]`.
+    pub range: String,
 }
 
 #[cfg(test)]
@@ -183,14 +202,18 @@ mod tests {
     #[test]
     fn out_of_range_values_name_the_flag() {
         let error = parse(&["--tube-margin=-0.1"]).options().unwrap_err();
-        assert!(
-            error.contains("--tube-margin") && error.contains("-0.1"),
-            "{error}"
+        assert_eq!(
+            (error.flag, error.value.as_str()),
+            ("--tube-margin", "-0.1")
+        );
+        assert_eq!(
+            error.to_string(),
+            "--tube-margin must be in [0, 1], got -0.1"
         );
         let error = parse(&["--model-actuator-lag", "NaN"])
             .options()
             .unwrap_err();
-        assert!(error.contains("--model-actuator-lag"), "{error}");
+        assert_eq!(error.flag, "--model-actuator-lag", "{error}");
     }
 
     #[test]
@@ -208,16 +231,16 @@ mod tests {
         let error = parse(&["--cold-iterations", "0"])
             .iteration_budget()
             .unwrap_err();
-        assert!(
-            error.contains("--cold-iterations") && error.contains('0'),
-            "{error}"
+        assert_eq!(
+            (error.flag, error.value.as_str()),
+            ("--cold-iterations", "0")
         );
         let error = parse(&["--warm-iterations", "501"])
             .iteration_budget()
             .unwrap_err();
-        assert!(
-            error.contains("--warm-iterations") && error.contains("501"),
-            "{error}"
+        assert_eq!(
+            error.to_string(),
+            "--warm-iterations must be in [1, 500], got 501"
         );
         let flags = parse(&["--warm-iterations", "9"]).replay_flags();
         assert_eq!(flags, " --warm-iterations 9");

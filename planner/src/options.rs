@@ -94,18 +94,28 @@ impl RobustOptions {
     }
 
     /// Checks the values: finite, margin and lag >= 0.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), RobustRangeError> {
         for (name, value, max) in [
             ("tube_margin_m", self.tube_margin_m, 1.0),
             ("margin_growth_s", self.margin_growth_s, 3.0),
             ("actuator_lag_s", self.actuator_lag_s, 0.5),
         ] {
             if !(value.is_finite() && (0.0..=max).contains(&value)) {
-                return Err(format!("{name} must be in [0, {max}], got {value}"));
+                return Err(RobustRangeError { name, value, max });
             }
         }
         Ok(())
     }
+}
+
+/// A robust option out of its range `[0, max]`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{name} must be in [0, {max}], got {value}")]
+pub struct RobustRangeError {
+    /// The field of [`RobustOptions`].
+    pub name: &'static str,
+    pub value: f64,
+    pub max: f64,
 }
 
 /// The seed's aggregation parameter for every KS function.

@@ -14,19 +14,27 @@ pub struct NamespacePair {
     pub veth_a: String,
 }
 
-fn ip(args: &[&str]) -> Result<(), String> {
+/// An `ip` command that could not run or failed, with its arguments.
+#[derive(Debug, thiserror::Error)]
+pub enum IpError {
+    #[error("cannot run ip (iproute2): {0}")]
+    Spawn(std::io::Error),
+    #[error("ip {args} failed: {stderr}")]
+    Failed { args: String, stderr: String },
+}
+
+fn ip(args: &[&str]) -> Result<(), IpError> {
     let output = Command::new("ip")
         .args(args)
         .output()
-        .map_err(|e| format!("cannot run ip (iproute2): {e}"))?;
+        .map_err(IpError::Spawn)?;
     if output.status.success() {
         Ok(())
     } else {
-        Err(format!(
-            "ip {} failed: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&output.stderr).trim()
-        ))
+        Err(IpError::Failed {
+            args: args.join(" "),
+            stderr: String::from_utf8_lossy(&output.stderr).trim().to_owned(),
+        })
     }
 }
 
@@ -38,7 +46,7 @@ impl NamespacePair {
         })
     }
 
-    fn try_new(tag: &str, subnet: u8) -> Result<Self, String> {
+    fn try_new(tag: &str, subnet: u8) -> Result<Self, IpError> {
         let id = std::process::id() % 10_000;
         let pair = Self {
             a: format!("cis{tag}{id}a"),
@@ -95,7 +103,7 @@ impl NamespacePair {
     }
 
     /// Takes the link down (`up = false`) or up, on host a's side.
-    pub fn set_link(&self, up: bool) -> Result<(), String> {
+    pub fn set_link(&self, up: bool) -> Result<(), IpError> {
         ip(&[
             "-n",
             &self.a,

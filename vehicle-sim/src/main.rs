@@ -9,13 +9,15 @@ mod report;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use anyhow::Context;
+use cis_cli::exit::{Classify, Failure};
 use cis_core::plant::Plant;
 use cis_core::road::Turn;
 use cis_core::sensor::{Sensor, PUBLICATION_PERIOD_S};
 use cis_core::steady::steady_cornering;
 use cis_core::wire::{CommandKind, CommandMsg, StateMsg, TubeMsg};
 use cis_core::{DrivableTube, VehicleParams};
-use cis_transport::{monotonic_ns, services, Receiver, Sender};
+use cis_transport::{monotonic_ns, services, Receiver, Sender, TransportError};
 use clap::Parser;
 use iceoryx2::prelude::*;
 use vehicle_sim::args::Args;
@@ -41,10 +43,16 @@ fn main() -> ExitCode {
     let args = Args::parse();
     match run(&args) {
         Ok(code) => code,
-        Err(message) => {
-            eprintln!("vehicle-sim: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("vehicle-sim"),
+    }
+}
+
+/// A topic already published refuses the start asked for; any other
+/// transport failure is the run's.
+fn transport_failure(error: TransportError) -> Failure {
+    match error {
+        TransportError::TopicTaken { .. } => Failure::input(error),
+        _ => Failure::runtime(error),
     }
 }
 
@@ -81,7 +89,7 @@ impl Sim {
 
     /// Publishes the measured state of this step (the same for a
     /// retransmit); records the true one when `record`.
-    fn publish(&mut self, record: bool) -> Result<(), String> {
+    fn publish(&mut self, record: bool) -> Result<(), TransportError> {
         let measured = self.sensor.measure(self.step, &self.plant.sensed_state());
         let message = StateMsg {
             header: self.sender.next_header(),
@@ -94,7 +102,7 @@ impl Sim {
             clamped_commands: self.plant.counters.clamped_rates,
             command_latency_ns: self.command_latency_ns,
         };
-        self.sender.send(&message).map_err(|e| e.to_string())?;
+        self.sender.send(&message)?;
         if record {
             self.samples.push(Sample {
                 t_s: self.step as f64 * STATE_PERIOD_S,
@@ -105,10 +113,8 @@ impl Sim {
         Ok(())
     }
 
-    fn apply(&mut self, command: CommandMsg, source: Source) -> Result<(), String> {
-        self.remote
-            .applied(&command, source)
-            .map_err(|e| e.to_string())?;
+    fn apply(&mut self, command: CommandMsg, source: Source) -> Result<(), TransportError> {
+        self.remote.applied(&command, source)?;
         self.command_latency_ns = Some(monotonic_ns().saturating_sub(command.header.stamp_ns));
         self.plant.command(command.steering_rates_rad_s);
         let kind = match command.kind {
@@ -134,7 +140,7 @@ impl Sim {
 
     /// Integrates 10 ms and publishes the new state; at a cycle's start,
     /// first applies the command computed ahead for it.
-    fn advance(&mut self) -> Result<(), String> {
+    fn advance(&mut self) -> Result<(), TransportError> {
         self.plant.advance(STATE_PERIOD_S);
         self.step += 1;
         if self.step.is_multiple_of(STATES_PER_CYCLE) {
@@ -174,7 +180,7 @@ fn wait_for_roles(
     sender: &Sender<StateMsg>,
     roles: &[String],
     timeout_s: f64,
-) -> Result<(), String> {
+) -> Result<(), Failure> {
     let missing = |connected: &[String]| -> Vec<String> {
         roles
             .iter()
@@ -190,10 +196,12 @@ fn wait_for_roles(
     let timeout = Duration::from_secs_f64(timeout_s);
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
-        .map_err(|e| format!("waitset: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
+        .runtime()?;
     let _tick = waitset
         .attach_interval(Duration::from_millis(5))
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("{e:?}"))
+        .runtime()?;
     let mut subscribers = sender.subscribers();
     waitset
         .wait_and_process(|_| {
@@ -208,17 +216,18 @@ fn wait_for_roles(
                 CallbackProgression::Continue
             }
         })
-        .map_err(|e| format!("waiting for subscribers: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("waiting for subscribers: {e:?}"))
+        .runtime()?;
     let connected = sender.subscriber_roles();
     let absent = missing(&connected);
     if !absent.is_empty() {
-        return Err(format!(
+        return Err(Failure::input(anyhow::anyhow!(
             "--wait-for: no {} subscribed to {} after {timeout_s} s (subscribed: {}); is it running in namespace {:?}?",
             absent.join(" or "),
             services::STATE,
             if connected.is_empty() { "none".to_owned() } else { connected.join(", ") },
             std::env::var(services::NAMESPACE_ENV).unwrap_or_default(),
-        ));
+        )));
     }
     tracing::info!(
         roles = ?roles,
@@ -256,7 +265,7 @@ impl Sim {
         command: CommandMsg,
         source: Source,
         pace: &mut Pace,
-    ) -> Result<bool, String> {
+    ) -> Result<bool, TransportError> {
         if pace.lockstep {
             if pace.waiting_since_step.is_some() && command.cycle == self.cycle() {
                 self.apply(command, source)?;
@@ -305,7 +314,7 @@ impl Sim {
 
     /// Handles the tick; `Ok(true)` when the run is over. `planners`: the
     /// publishers on the command topic now.
-    fn on_tick(&mut self, pace: &mut Pace, planners: usize) -> Result<bool, String> {
+    fn on_tick(&mut self, pace: &mut Pace, planners: usize) -> Result<bool, TransportError> {
         let waiting =
             pace.lockstep && pace.paced_steps_left == 0 && pace.waiting_since_step.is_some();
         if waiting && !pace.wait_reported && pace.wait_started.elapsed() > LONG_WAIT {
@@ -348,19 +357,19 @@ impl Sim {
     }
 }
 
-fn run(args: &Args) -> Result<ExitCode, String> {
-    args.check().map_err(|e| e.to_string())?;
-    args.realtime.check().map_err(|e| e.to_string())?;
-    let flags = args.plant_inputs().map_err(|e| e.to_string())?;
+fn run(args: &Args) -> Result<ExitCode, Failure> {
+    args.check().input()?;
+    args.realtime.check().input()?;
+    let flags = args.plant_inputs().input()?;
     let file = match &args.plant {
-        Some(path) => vehicle_sim::plant_file::read_plant_file(path).map_err(|e| e.to_string())?,
+        Some(path) => vehicle_sim::plant_file::read_plant_file(path).input()?,
         None => config::Inputs::default(),
     };
     let (mut settings, sensor_settings) = config::build(&file, &flags, args.four_wheel);
     settings.command_timeout_s = args.command_timeout * 1e-3;
-    let sensor = Sensor::new(sensor_settings).map_err(|e| e.to_string())?;
+    let sensor = Sensor::new(sensor_settings).input()?;
     // Before anything runs: a run whose trajectory cannot be written is lost.
-    report::check_writable(&args.out)?;
+    report::check_writable(&args.out).input()?;
     let curvature = match (args.road.radius_m(), Turn::from(args.road.turn)) {
         (None, _) => 0.0,
         (Some(r), Turn::Right) => -1.0 / r,
@@ -368,21 +377,21 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     };
     let model = VehicleParams::default();
     let initial = steady_cornering(&model, args.speed, curvature)
-        .map_err(|e| e.to_string())?
+        .input()?
         .state_at_origin(args.speed);
 
-    let node = cis_transport::create_node("vehicle-sim").map_err(|e| e.to_string())?;
+    let node = cis_transport::create_node("vehicle-sim").map_err(transport_failure)?;
     let publisher_id = args.publisher_id.unwrap_or_else(std::process::id);
     // The publisher first: a second sim in this namespace stops here.
     let sender: Sender<StateMsg> =
-        Sender::new(&node, services::STATE, publisher_id).map_err(|e| e.to_string())?;
+        Sender::new(&node, services::STATE, publisher_id).map_err(transport_failure)?;
     let commands: Receiver<CommandMsg> =
-        Receiver::new(&node, services::COMMAND).map_err(|e| e.to_string())?;
+        Receiver::new(&node, services::COMMAND).map_err(transport_failure)?;
     let tubes: Receiver<TubeMsg> =
-        Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
+        Receiver::new(&node, services::TUBE).map_err(transport_failure)?;
     let remote_commands: Receiver<CommandMsg> =
-        Receiver::new(&node, services::REMOTE_COMMAND).map_err(|e| e.to_string())?;
-    let remote = RemoteLane::new(&node, publisher_id).map_err(|e| e.to_string())?;
+        Receiver::new(&node, services::REMOTE_COMMAND).map_err(transport_failure)?;
+    let remote = RemoteLane::new(&node, publisher_id).map_err(transport_failure)?;
     let mut sim = Sim {
         plant: Plant::new(settings.clone(), initial),
         sensor,
@@ -415,16 +424,21 @@ fn run(args: &Args) -> Result<ExitCode, String> {
 
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
-        .map_err(|e| format!("waitset: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
+        .runtime()?;
+    let attach_failed = |e| anyhow::anyhow!("waitset attachment: {e:?}");
     let command_guard = waitset
         .attach_notification(commands.listener())
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(attach_failed)
+        .runtime()?;
     let remote_guard = waitset
         .attach_notification(remote_commands.listener())
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(attach_failed)
+        .runtime()?;
     let tube_guard = waitset
         .attach_notification(tubes.listener())
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(attach_failed)
+        .runtime()?;
     let tick = if args.lockstep && !args.paced {
         Duration::from_secs_f64(args.retransmit * 1e-3)
     } else {
@@ -432,9 +446,10 @@ fn run(args: &Args) -> Result<ExitCode, String> {
     };
     let tick_guard = waitset
         .attach_interval(tick)
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(attach_failed)
+        .runtime()?;
     // Every resource exists: lock it in, and run the steps at real-time priority.
-    args.realtime.apply().map_err(|e| e.to_string())?;
+    args.realtime.apply().input()?;
     wait_for_roles(&sim.sender, &args.wait_for, args.subscriber_timeout)?;
     tracing::info!(
         lockstep = args.lockstep,
@@ -446,34 +461,28 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         noisy = !sensor_settings.is_perfect(),
         "vehicle-sim starts"
     );
-    sim.publish(true)?;
+    sim.publish(true).map_err(transport_failure)?;
 
-    let mut failure: Option<String> = None;
+    let mut failure: Option<TransportError> = None;
     let result = waitset.wait_and_process(|id| {
-        let mut step_result = || -> Result<bool, String> {
+        let mut step_result = || -> Result<bool, TransportError> {
             if id.has_event_from(&tube_guard) {
-                tubes
-                    .drain(|t| {
-                        if t.obstacle_present || judged_tube.is_none() {
-                            judged_tube = Some(t.tube);
-                        }
-                    })
-                    .map_err(|e| e.to_string())?;
+                tubes.drain(|t| {
+                    if t.obstacle_present || judged_tube.is_none() {
+                        judged_tube = Some(t.tube);
+                    }
+                })?;
             }
             let mut received = Vec::new();
             if id.has_event_from(&command_guard) {
-                commands
-                    .drain(|c| received.push((c, Source::Local)))
-                    .map_err(|e| e.to_string())?;
+                commands.drain(|c| received.push((c, Source::Local)))?;
                 if !received.is_empty() {
                     sim.remote.local_seen();
                 }
             }
             if id.has_event_from(&remote_guard) {
                 let mut remote = Vec::new();
-                remote_commands
-                    .drain(|c| remote.push(c))
-                    .map_err(|e| e.to_string())?;
+                remote_commands.drain(|c| remote.push(c))?;
                 for mut command in remote {
                     if sim.remote.admit(&command, &commands) {
                         // A remote peer does not know the sim's cycles:
@@ -496,16 +505,18 @@ fn run(args: &Args) -> Result<ExitCode, String> {
         match step_result() {
             Ok(false) => CallbackProgression::Continue,
             Ok(true) => CallbackProgression::Stop,
-            Err(message) => {
-                failure = Some(message);
+            Err(error) => {
+                failure = Some(error);
                 CallbackProgression::Stop
             }
         }
     });
-    if let Some(message) = failure {
-        return Err(message);
+    if let Some(error) = failure {
+        return Err(Failure::runtime(error));
     }
-    let outcome = result.map_err(|e| format!("waitset: {e:?}"))?;
+    let outcome = result
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
+        .runtime()?;
     if sim.step < pace.run_steps {
         tracing::warn!(?outcome, "stopped before the end of the run");
     }
@@ -537,7 +548,9 @@ fn run(args: &Args) -> Result<ExitCode, String> {
             dropped_sequences: commands.counters().out_of_order + tubes.counters().out_of_order,
             tubes: tubes.counters(),
         },
-    )?;
+    )
+    .context("writing the run's report")
+    .runtime()?;
     Ok(if verdict {
         ExitCode::SUCCESS
     } else {

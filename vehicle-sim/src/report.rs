@@ -2,7 +2,7 @@
 //! planner's verifier (path constraints: tube, slips, steering limits).
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use cis_core::model::slip_angles_rad;
 use cis_core::plant::{PlantCounters, PlantSettings};
@@ -43,47 +43,55 @@ pub struct Setup<'a> {
 /// Checks, before the run, that `out` and the CSV beside it can be written:
 /// the directory is created and a probe file written and removed there; an
 /// existing file is opened for appending, never truncated.
-pub fn check_writable(out: &Path) -> Result<(), String> {
+pub fn check_writable(out: &Path) -> Result<(), OutError> {
+    let refused = |problem: String| OutError {
+        out: out.to_path_buf(),
+        problem,
+    };
     let dir = out.parent().filter(|d| !d.as_os_str().is_empty());
     if let Some(dir) = dir {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            format!(
-                "--out {}: cannot create {}: {e}",
-                out.display(),
-                dir.display()
-            )
-        })?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| refused(format!("cannot create {}: {e}", dir.display())))?;
     }
     let probe = sibling(out, "probe");
-    std::fs::write(&probe, b"").map_err(|e| {
-        format!(
-            "--out {}: cannot write in its directory: {e}",
-            out.display()
-        )
-    })?;
+    std::fs::write(&probe, b"")
+        .map_err(|e| refused(format!("cannot write in its directory: {e}")))?;
     std::fs::remove_file(&probe).ok();
     for path in [out.to_path_buf(), out.with_extension("csv")] {
         if path.is_dir() {
-            return Err(format!(
-                "--out {}: {} is a directory",
-                out.display(),
-                path.display()
-            ));
+            return Err(refused(format!("{} is a directory", path.display())));
         }
         if path.exists() {
             std::fs::OpenOptions::new()
                 .append(true)
                 .open(&path)
-                .map_err(|e| {
-                    format!(
-                        "--out {}: cannot write {}: {e}",
-                        out.display(),
-                        path.display()
-                    )
-                })?;
+                .map_err(|e| refused(format!("cannot write {}: {e}", path.display())))?;
         }
     }
     Ok(())
+}
+
+/// `--out` cannot be written: the run would be lost.
+#[derive(Debug, thiserror::Error)]
+#[error("--out {}: {problem}", out.display())]
+pub struct OutError {
+    pub out: PathBuf,
+    pub problem: String,
+}
+
+/// The end of a run's files could not be written. The cause is in the
+/// message (not a `source`), so that a chain prints it once.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    #[error("cannot create {}: {cause}", dir.display())]
+    Dir { dir: PathBuf, cause: std::io::Error },
+    #[error("cannot write {}: {cause}", path.display())]
+    File {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
+    #[error("cannot write {}: {cause}", path.display())]
+    Csv { path: PathBuf, cause: csv::Error },
 }
 
 /// A hidden file beside `path`, for this process.
@@ -96,13 +104,16 @@ fn sibling(path: &Path, what: &str) -> std::path::PathBuf {
 
 /// Writes `contents` to `path` through a file beside it and a rename, so
 /// that a failed write leaves any previous file whole.
-fn replace_file(path: &Path, contents: &[u8]) -> Result<(), String> {
+fn replace_file(path: &Path, contents: &[u8]) -> Result<(), WriteError> {
     let temporary = sibling(path, "tmp");
     std::fs::write(&temporary, contents)
         .and_then(|()| std::fs::rename(&temporary, path))
         .map_err(|e| {
             std::fs::remove_file(&temporary).ok();
-            format!("cannot write {}: {e}", path.display())
+            WriteError::File {
+                path: path.to_path_buf(),
+                cause: e,
+            }
         })
 }
 
@@ -115,7 +126,7 @@ pub fn finish(
     tube: Option<&DrivableTube>,
     setup: &Setup<'_>,
     counts: &RunCounts,
-) -> Result<bool, String> {
+) -> Result<bool, WriteError> {
     let settings = setup.plant;
     let RunCounts {
         kinds,
@@ -190,12 +201,17 @@ pub fn finish(
         "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| WriteError::Dir {
+            dir: dir.to_path_buf(),
+            cause: e,
+        })?;
     }
     replace_file(out, report.to_string().as_bytes())?;
     let csv_path = out.with_extension("csv");
-    let csv = csv_bytes(&rows).map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+    let csv = csv_bytes(&rows).map_err(|e| WriteError::Csv {
+        path: csv_path.clone(),
+        cause: e,
+    })?;
     replace_file(&csv_path, &csv)?;
 
     let verdict_text = match inside {
@@ -347,5 +363,18 @@ mod tests {
         assert_eq!(read[0].values()[1..9], state);
         let empty = String::from_utf8(csv_bytes(&[]).unwrap()).unwrap();
         assert_eq!(empty, format!("{}\n", TrajectoryRow::COLUMNS.join(",")));
+    }
+
+    #[test]
+    fn an_out_path_that_is_a_directory_is_refused_by_name() {
+        let dir = std::env::temp_dir().join(format!("cis-out-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let error = check_writable(&dir).unwrap_err();
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(error.out, dir);
+        assert_eq!(
+            error.to_string(),
+            format!("--out {0}: {0} is a directory", dir.display())
+        );
     }
 }

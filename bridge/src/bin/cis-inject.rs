@@ -5,7 +5,8 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use cis_bridge::{attachment, key, postcard_encoding};
+use cis_bridge::{attachment, key, postcard_encoding, ZenohError};
+use cis_cli::exit::Failure;
 use cis_core::wire::{self, CommandKind, CommandMsg, Header, WIRE_VERSION};
 use clap::Parser;
 use zenoh::Wait;
@@ -34,10 +35,7 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let session = match cis_bridge::open_session(None, &[], std::slice::from_ref(&args.connect)) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("cis-inject: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return Failure::from(e).report("cis-inject"),
     };
     // Wait until the session reaches the bridge, so that "nothing arrived"
     // means refused, not "never connected".
@@ -56,10 +54,7 @@ fn main() -> ExitCode {
         .wait()
     {
         Ok(p) => p,
-        Err(e) => {
-            eprintln!("cis-inject: zenoh publisher: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return Failure::from(ZenohError::new("zenoh publisher", e)).report("cis-inject"),
     };
     // A put nobody at the vehicle subscribes to (the ACL hides the bridge's
     // subscriber, or the bridge has no --allow-remote command) goes nowhere:

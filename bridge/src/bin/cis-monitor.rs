@@ -9,7 +9,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use cis_bridge::cycles::{Cycle, CyclePairing};
-use cis_bridge::{attachment, check_vehicle_id, TOPICS};
+use cis_bridge::{attachment, check_vehicle_id, ZenohError, TOPICS};
+use cis_cli::exit::Failure;
 use cis_core::wire::{self, AuditRecord, PlanMsg, StateMsg};
 use clap::Parser;
 use serde_json::json;
@@ -96,13 +97,14 @@ enum MonitorError {
     /// Exit 3: distinguishable from bad arguments or a broken session.
     #[error("nothing received (is the endpoint right, and are the certificates accepted?)")]
     NothingReceived,
-    #[error("{0}")]
-    Failed(String),
+    /// Exit 2 (bad input) or 1 (runtime), by the error's type.
+    #[error(transparent)]
+    Failed(Failure),
 }
 
-impl From<String> for MonitorError {
-    fn from(message: String) -> Self {
-        Self::Failed(message)
+impl<E: Into<Failure>> From<E> for MonitorError {
+    fn from(error: E) -> Self {
+        Self::Failed(error.into())
     }
 }
 
@@ -110,7 +112,7 @@ impl MonitorError {
     fn exit_code(&self) -> u8 {
         match self {
             Self::NothingReceived => 3,
-            Self::Failed(_) => 2,
+            Self::Failed(failure) => failure.exit_code(),
         }
     }
 }
@@ -144,7 +146,7 @@ fn run(args: &Args) -> Result<(), MonitorError> {
             let _ = arrivals.send((sample, cis_transport::monotonic_ns()));
         })
         .wait()
-        .map_err(|e| format!("subscribe: {e}"))?;
+        .map_err(|e| ZenohError::new("subscribe", e))?;
     let mut stats: BTreeMap<String, KeyStats> = TOPICS
         .iter()
         .map(|t| (t.to_string(), KeyStats::default()))
@@ -180,9 +182,7 @@ fn run(args: &Args) -> Result<(), MonitorError> {
                 continue;
             }
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(MonitorError::Failed(
-                    "receive: the Zenoh subscriber closed".into(),
-                ))
+                return Err(ZenohError::new("receive", "the Zenoh subscriber closed").into())
             }
         };
         last_sample = Some(Instant::now());
@@ -262,15 +262,15 @@ fn run(args: &Args) -> Result<(), MonitorError> {
     session
         .close()
         .wait()
-        .map_err(|e| MonitorError::Failed(format!("zenoh close: {e}")))
+        .map_err(|e| ZenohError::new("zenoh close", e).into())
 }
 
 /// Prints the JSON mirror's samples as they are: no decoding of ours.
-fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), String> {
+fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), ZenohError> {
     let subscriber = session
         .declare_subscriber(format!("cis/{}/json/*", args.vehicle_id))
         .wait()
-        .map_err(|e| format!("subscribe: {e}"))?;
+        .map_err(|e| ZenohError::new("subscribe", e))?;
     let mut count = 0u64;
     let mut last_sample = None::<Instant>;
     while args.samples.is_none_or(|n| count < n) {
@@ -293,13 +293,13 @@ fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), String> {
                     }
                 }
             }
-            Err(e) => return Err(format!("receive: {e}")),
+            Err(e) => return Err(ZenohError::new("receive", e)),
         }
     }
     session
         .close()
         .wait()
-        .map_err(|e| format!("zenoh close: {e}"))
+        .map_err(|e| ZenohError::new("zenoh close", e))
 }
 
 fn print_cycle(args: &Args, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>) {

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use cis_bridge::schema;
+use cis_cli::exit::Failure;
 use clap::Parser;
 
 /// Write or check the JSON Schemas of the topics' JSON forms.
@@ -32,10 +33,8 @@ fn main() -> ExitCode {
                 );
                 ExitCode::SUCCESS
             }
-            Err(e) => {
-                eprintln!("cis-schemas: {e}");
-                ExitCode::from(2)
-            }
+            // The directory is the user's.
+            Err(e) => Failure::input(e).report("cis-schemas"),
         },
         (None, Some(dir)) => {
             let stale = schema::stale_files(dir);
@@ -51,8 +50,7 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
         (None, None) => {
-            eprintln!("cis-schemas: give --write DIR or --check DIR");
-            ExitCode::from(2)
+            Failure::input(anyhow::anyhow!("give --write DIR or --check DIR")).report("cis-schemas")
         }
     }
 }

@@ -10,13 +10,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use anyhow::{anyhow, Context};
+use cis_cli::exit::{Classify, Failure};
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_planner::audit::AuditLayer;
 use cis_planner::cli::RobustArgs;
 use cis_planner::closed_loop::ControllerConfig;
 use cis_planner::decider::{BrakingSettings, Decider};
 use cis_planner::{SolverKind, TimeBudget};
-use cis_transport::{services, Receiver};
+use cis_transport::{services, Receiver, TransportError};
 use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -31,15 +33,31 @@ const TIME_BUDGET: TimeBudget = TimeBudget {
     cold: Some(Duration::from_millis(60)),
 };
 
+/// A flag's value out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum FlagError {
+    #[error("{flag} must be >= 0 and finite, got {value}")]
+    NotNonNegative { flag: &'static str, value: f64 },
+    #[error("{flag} must be positive and finite, got {value}")]
+    NotPositive { flag: &'static str, value: f64 },
+    /// The braking model's check, named by the flag.
+    #[error("{flag} {value}: {why}")]
+    Braking {
+        flag: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+}
+
 /// A time bound given in ms: absent, the mode's default; 0, none.
 fn time_bound(
-    flag: &str,
+    flag: &'static str,
     ms: Option<f64>,
     default: Option<Duration>,
-) -> Result<Option<Duration>, String> {
+) -> Result<Option<Duration>, FlagError> {
     match ms {
         Some(ms) if !ms.is_finite() || ms < 0.0 => {
-            Err(format!("{flag} must be >= 0 and finite, got {ms}"))
+            Err(FlagError::NotNonNegative { flag, value: ms })
         }
         Some(ms) if ms > 0.0 => Ok(Some(Duration::from_secs_f64(ms * 1e-3))),
         Some(_) => Ok(None),
@@ -116,57 +134,68 @@ fn main() -> ExitCode {
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("planner: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("planner"),
     }
 }
 
-fn run(args: &Args) -> Result<(), String> {
+/// A topic already published refuses the start asked for; any other
+/// transport failure is the run's.
+fn transport_failure(error: TransportError) -> Failure {
+    match error {
+        TransportError::TopicTaken { .. } => Failure::input(error),
+        _ => Failure::runtime(error),
+    }
+}
+
+fn run(args: &Args) -> Result<(), Failure> {
     for (flag, value) in [
         ("--max-state-age", args.max_state_age),
         ("--max-tube-age", args.max_tube_age),
     ] {
         if !(value.is_finite() && value > 0.0) {
-            return Err(format!("{flag} must be positive and finite, got {value}"));
+            return Err(Failure::input(FlagError::NotPositive { flag, value }));
         }
     }
     let real_time = !args.lockstep;
-    let deadline = time_bound("--deadline", args.deadline, real_time.then_some(DEADLINE))?;
+    let deadline =
+        time_bound("--deadline", args.deadline, real_time.then_some(DEADLINE)).input()?;
     let time_budget = TimeBudget {
         warm: time_bound(
             "--warm-time-budget",
             args.warm_time_budget,
             TIME_BUDGET.warm.filter(|_| real_time),
-        )?,
+        )
+        .input()?,
         cold: time_bound(
             "--cold-time-budget",
             args.cold_time_budget,
             TIME_BUDGET.cold.filter(|_| real_time),
-        )?,
+        )
+        .input()?,
     };
     // Every option is checked before the audit file is touched.
-    let robust = args.robust.options()?;
-    let iteration_budget = args.robust.iteration_budget()?;
-    args.realtime.check().map_err(|e| e.to_string())?;
+    let robust = args.robust.options().input()?;
+    let iteration_budget = args.robust.iteration_budget().input()?;
+    args.realtime.check().input()?;
     let braking = BrakingSettings {
         delay_s: args.brake_delay,
         deceleration_fraction: args.brake_fraction,
         ..BrakingSettings::default()
     };
-    cis_core::braking::BrakingModel::new(0.8, args.brake_fraction, args.brake_delay).map_err(
-        |e| {
-            let flag = match e.name {
+    cis_core::braking::BrakingModel::new(0.8, args.brake_fraction, args.brake_delay)
+        .map_err(|e| FlagError::Braking {
+            flag: match e.name {
                 "delay_s" => "--brake-delay",
                 _ => "--brake-fraction",
-            };
-            format!("{flag} {}: {}", e.value, e.why)
-        },
-    )?;
+            },
+            value: e.value,
+            why: e.why,
+        })
+        .input()?;
     if let Some(dir) = args.audit.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+            .with_context(|| format!("cannot create {}", dir.display()))
+            .input()?;
     }
     // Opened without truncating: a start that fails below keeps the last
     // run's audit; it is emptied only once the planner is ready.
@@ -175,10 +204,12 @@ fn run(args: &Args) -> Result<(), String> {
         .create(true)
         .truncate(false)
         .open(&args.audit)
-        .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
+        .with_context(|| format!("cannot write {}", args.audit.display()))
+        .input()?;
     let audit_file = file
         .try_clone()
-        .map_err(|e| format!("cannot write {}: {e}", args.audit.display()))?;
+        .with_context(|| format!("cannot write {}", args.audit.display()))
+        .runtime()?;
     let (audit_layer, audit) = AuditLayer::new();
     // RUST_LOG filters the log only; the audit layer sees every cycle.
     cis_cli::logging::init_with(cis_cli::logging::PROCESS_DEFAULT, audit_layer);
@@ -198,34 +229,44 @@ fn run(args: &Args) -> Result<(), String> {
             cis_planner::closed_loop::LoopTiming::RealTime
         },
     };
-    let controller = Decider::new(|| config.build(), braking).map_err(|e| e.to_string())?;
+    // Options the planner refuses are the user's.
+    let controller = Decider::new(|| config.build(), braking).input()?;
 
-    let node = cis_transport::create_node("planner").map_err(|e| e.to_string())?;
+    let node = cis_transport::create_node("planner").map_err(transport_failure)?;
     let tubes: Receiver<TubeMsg> =
-        Receiver::new(&node, services::TUBE).map_err(|e| e.to_string())?;
+        Receiver::new(&node, services::TUBE).map_err(transport_failure)?;
     let audit_lines = std::io::BufWriter::new(file);
-    let mut looper = cycle::Loop::new(&node, args, controller, deadline, (audit, audit_lines))?;
+    // Its error is text (cycle.rs); it is mostly a topic already published,
+    // which refuses the start asked for.
+    let mut looper = cycle::Loop::new(&node, args, controller, deadline, (audit, audit_lines))
+        .map_err(anyhow::Error::msg)
+        .input()?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
-        .map_err(|e| format!("waitset: {e:?}"))?;
+        .map_err(|e| anyhow!("waitset: {e:?}"))
+        .runtime()?;
     // Real-time mode before the state subscriber says "ready": locking the
     // memory takes tens of ms, and a sim that starts meanwhile would run
     // its first cycles without this planner. MCL_FUTURE locks what is
     // mapped later.
-    args.realtime.apply().map_err(|e| e.to_string())?;
+    args.realtime.apply().input()?;
     // The state subscriber comes last: once it is connected, this process is
     // ready (vehicle-sim --wait-for names it).
     let states: Receiver<StateMsg> =
-        Receiver::new(&node, services::STATE).map_err(|e| e.to_string())?;
+        Receiver::new(&node, services::STATE).map_err(transport_failure)?;
+    let attach_failed = |e| anyhow!("waitset attachment: {e:?}");
     let _state_guard = waitset
         .attach_notification(states.listener())
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(attach_failed)
+        .runtime()?;
     let _tube_guard = waitset
         .attach_notification(tubes.listener())
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(attach_failed)
+        .runtime()?;
     audit_file
         .set_len(0)
-        .map_err(|e| format!("cannot empty {}: {e}", args.audit.display()))?;
+        .with_context(|| format!("cannot empty {}", args.audit.display()))
+        .runtime()?;
     tracing::info!(
         lockstep = args.lockstep,
         deadline_ms = deadline.map(|d| d.as_secs_f64() * 1e3),
@@ -240,7 +281,8 @@ fn run(args: &Args) -> Result<(), String> {
             }
             None => waitset.wait_and_process_once(|_| CallbackProgression::Continue),
         }
-        .map_err(|e| format!("waitset: {e:?}"))?;
+        .map_err(|e| anyhow!("waitset: {e:?}"))
+        .runtime()?;
         if matches!(
             woke,
             WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
@@ -250,9 +292,12 @@ fn run(args: &Args) -> Result<(), String> {
         states
             .drain(|s| looper.on_state(s))
             .and_then(|_| tubes.drain(|t| looper.on_tube(t)))
-            .map_err(|e| e.to_string())?;
-        looper.counters(states.counters(), tubes.counters())?;
-        looper.try_plan()?;
+            .runtime()?;
+        looper
+            .counters(states.counters(), tubes.counters())
+            .map_err(anyhow::Error::msg)
+            .runtime()?;
+        looper.try_plan().map_err(anyhow::Error::msg).runtime()?;
     };
     tracing::info!(?outcome, cycles = looper.cycles(), "planner stops");
     Ok(())

@@ -2,11 +2,11 @@
 //! in process, judge the true trajectory.
 
 use cis_core::body::BodyGeometry;
-use cis_core::jitter::{jittered_tube, JitterSettings};
+use cis_core::jitter::{jittered_tube, JitterError, JitterSettings};
 use cis_core::plant::{ActuatorSettings, Plant, PlantSettings};
 use cis_core::random::{stream, unit};
-use cis_core::road::{generate, RoadSpec, Scenario};
-use cis_core::sensor::{NoiseSigmas, Sensor, SensorSettings};
+use cis_core::road::{generate, RoadError, RoadSpec, Scenario};
+use cis_core::sensor::{NoiseSigmas, Sensor, SensorError, SensorSettings};
 use cis_core::state::{StateVector, SteeringRates};
 use cis_core::{SteeringLimits, VehicleParams};
 use rand::Rng;
@@ -15,6 +15,7 @@ use super::distribution::{Distribution, PlantDraw};
 use super::metrics::judge;
 use super::{RunRecord, RunSeeds};
 use crate::closed_loop::{self, Car, ControllerConfig, LoopParts, LoopTrace, Perceived};
+use crate::PlanError;
 
 /// How far the tube reaches past the obstacle, m: as `perception-stub`
 /// publishes it (`TUBE_LENGTH_PAST_OBSTACLE_M`), for a loop that re-plans
@@ -23,7 +24,7 @@ pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
 
 /// The campaign's road: the seed scenario with the tube `perception-stub`
 /// publishes when the obstacle is there from the start.
-pub fn campaign_scenario() -> Result<Scenario, String> {
+pub fn campaign_scenario() -> Result<Scenario, RoadError> {
     let seed = RoadSpec::default();
     let spec = RoadSpec {
         end_m: seed
@@ -31,7 +32,18 @@ pub fn campaign_scenario() -> Result<Scenario, String> {
             .max(seed.obstacle_m + TUBE_LENGTH_PAST_OBSTACLE_M),
         ..seed
     };
-    generate(&spec, &VehicleParams::default()).map_err(|e| e.to_string())
+    generate(&spec, &VehicleParams::default())
+}
+
+/// A run that could not be made (a plant draw is judged, never an error).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("run {index}: {cause}")]
+    Sensor { index: u64, cause: SensorError },
+    #[error("run {index}: {cause}")]
+    Jitter { index: u64, cause: JitterError },
+    #[error("cannot start the planner: {0}")]
+    Planner(PlanError),
 }
 
 /// What every run of a campaign shares.
@@ -142,7 +154,7 @@ impl CampaignSetup {
     }
 
     /// Runs and judges run `index`; `replay_out` is where its replay writes.
-    pub fn run(&self, index: u64, replay_out: &str) -> Result<RunOutcome, String> {
+    pub fn run(&self, index: u64, replay_out: &str) -> Result<RunOutcome, RunError> {
         let (seeds, draw) = draw_run(&self.distribution, self.seed, index);
         let plant = plant_settings(&draw, self.controller.four_wheel);
         let mut sensor = Sensor::new(sensor_settings(
@@ -150,16 +162,15 @@ impl CampaignSetup {
             seeds.sensor,
             self.controller.four_wheel,
         ))
-        .map_err(|e| format!("run {index}: {e}"))?;
-        let mut controller = self
-            .controller
-            .build()
-            .map_err(|e| format!("cannot start the planner: {e}"))?;
+        .map_err(|cause| RunError::Sensor { index, cause })?;
+        let mut controller = self.controller.build().map_err(RunError::Planner)?;
         let mut car = PlantCar(Plant::new(plant.clone(), self.scenario.initial_state));
         let tube = &self.scenario.tube;
         let mut measure = |k: u64, sensed: &StateVector| sensor.measure(k, sensed);
         let jitter = jitter_settings(&draw, seeds.jitter);
-        jitter.check().map_err(|e| format!("run {index}: {e}"))?;
+        jitter
+            .check()
+            .map_err(|cause| RunError::Jitter { index, cause })?;
         let mut rejected_jitter = 0u64;
         let mut perceive = |cycle: u64, _t_s: f64| {
             if jitter.is_off() {

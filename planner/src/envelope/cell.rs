@@ -2,7 +2,7 @@
 //! planner and judged by the verifier.
 
 use cis_core::body::BodyGeometry;
-use cis_core::braking::{braking_avoids, BrakingModel, Encounter};
+use cis_core::braking::{braking_avoids, BrakingError, BrakingModel, Encounter};
 use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec};
 use cis_core::VehicleParams;
 
@@ -25,14 +25,13 @@ impl CellSetup {
     /// The seed's road and the planner as `cis plan --robust off` runs it
     /// (the default SQP, the problem's exact optimum), braking with the
     /// planner's friction and the given fraction and delay.
-    pub fn seed(braking_fraction: f64, brake_delay_s: f64) -> Result<Self, String> {
+    pub fn seed(braking_fraction: f64, brake_delay_s: f64) -> Result<Self, BrakingError> {
         let options = PlannerOptions::builder()
             .robust(RobustOptions::OFF)
             .solver(SolverKind::Sqp)
             .max_iterations(500)
             .build();
-        let braking = BrakingModel::for_vehicle(&options.params, braking_fraction, brake_delay_s)
-            .map_err(|e| e.to_string())?;
+        let braking = BrakingModel::for_vehicle(&options.params, braking_fraction, brake_delay_s)?;
         Ok(Self {
             options,
             braking,
@@ -70,12 +69,18 @@ impl CellSetup {
 
 /// The closest obstacle distance (from the CG, along the lane) at which
 /// braking alone still avoids a stationary obstacle at `speed_m_s`, m.
-pub fn braking_boundary_m(setup: &CellSetup, speed_m_s: f64) -> Result<f64, String> {
-    let stopping_m = setup
-        .braking
-        .stopping_distance_m(speed_m_s)
-        .map_err(|e| e.to_string())?;
+pub fn braking_boundary_m(setup: &CellSetup, speed_m_s: f64) -> Result<f64, BrakingError> {
+    let stopping_m = setup.braking.stopping_distance_m(speed_m_s)?;
     Ok(setup.front_bumper_m() + stopping_m)
+}
+
+/// A cell the grid's checks should have refused, named by its field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CellError {
+    #[error(transparent)]
+    Braking(#[from] BrakingError),
+    #[error(transparent)]
+    Road(#[from] RoadError),
 }
 
 /// Solves one cell with `planner` (its steering is the map's). Infeasible
@@ -87,7 +92,7 @@ pub fn solve_cell(
     road: (Option<f64>, LaneChangeSide),
     distance_m: f64,
     speed_m_s: f64,
-) -> Result<CellResult, String> {
+) -> Result<CellResult, CellError> {
     let braking = braking_avoids(
         &setup.braking,
         &Encounter {
@@ -95,8 +100,7 @@ pub fn solve_cell(
             speed_m_s,
             obstacle_speed_m_s: 0.0,
         },
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let mut cell = CellResult {
         distance_m,
         speed_m_s,
@@ -123,7 +127,7 @@ pub fn solve_cell(
             cell.reason = Some(e.to_string());
             return Ok(cell);
         }
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(e.into()),
     };
     match planner.solve(&scenario.initial_state, &scenario.tube, None) {
         Ok(plan) => {

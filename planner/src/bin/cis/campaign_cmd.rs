@@ -8,10 +8,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
+use anyhow::{anyhow, bail, Context};
+use cis_cli::exit::{Classify, Failure};
 use cis_core::body::BodyGeometry;
 use cis_core::state::{X, Y};
 use cis_planner::campaign::distribution::Distribution;
-use cis_planner::campaign::run::{campaign_scenario, CampaignSetup, RunOutcome};
+use cis_planner::campaign::run::{campaign_scenario, CampaignSetup, RunError, RunOutcome};
 use cis_planner::campaign::summary::Summary;
 use cis_planner::campaign::RunRecord;
 use cis_planner::cli::RobustArgs;
@@ -76,18 +78,15 @@ pub fn run(args: &CampaignArgs) -> ExitCode {
                 ExitCode::from(1)
             }
         }
-        Err(message) => {
-            eprintln!("cis campaign: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("cis campaign"),
     }
 }
 
 /// The planner options, as the `planner` process takes them.
-fn controller_config(args: &CampaignArgs) -> Result<ControllerConfig, String> {
+fn controller_config(args: &CampaignArgs) -> anyhow::Result<ControllerConfig> {
     let deadline = match args.deadline {
         Some(ms) if !ms.is_finite() || ms < 0.0 => {
-            return Err(format!("--deadline must be >= 0 and finite, got {ms}"))
+            bail!("--deadline must be >= 0 and finite, got {ms}")
         }
         Some(ms) if ms > 0.0 => Some(Duration::from_secs_f64(ms * 1e-3)),
         _ => None,
@@ -105,19 +104,17 @@ fn controller_config(args: &CampaignArgs) -> Result<ControllerConfig, String> {
     })
 }
 
-fn setup(args: &CampaignArgs) -> Result<CampaignSetup, String> {
+fn setup(args: &CampaignArgs) -> anyhow::Result<CampaignSetup> {
     if !(args.duration.is_finite() && args.duration > 0.0) {
-        return Err(format!(
+        bail!(
             "--duration must be positive and finite, got {}",
             args.duration
-        ));
+        );
     }
-    let distribution = Distribution::read(&args.plant_distribution).map_err(|e| e.to_string())?;
+    let distribution = Distribution::read(&args.plant_distribution)?;
     let controller = controller_config(args)?;
     // A planner that cannot start fails here, before any file is written.
-    controller
-        .build()
-        .map_err(|e| format!("cannot start the planner: {e}"))?;
+    controller.build().context("cannot start the planner")?;
     let mut replay_prefix = format!(
         "cis campaign --plant-distribution {} --seed {}",
         args.plant_distribution.display(),
@@ -154,24 +151,28 @@ fn replay_dir(out: &Path, index: u64) -> String {
     out.join(format!("replay-{index}")).display().to_string()
 }
 
-fn campaign(args: &CampaignArgs) -> Result<bool, String> {
-    let setup = setup(args)?;
+/// Whether every run passed; the flags, the distribution file and `--out`
+/// are the user's input, the runs and their files the run's.
+fn campaign(args: &CampaignArgs) -> Result<bool, Failure> {
+    let setup = setup(args).input()?;
     std::fs::create_dir_all(&args.out)
-        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+        .with_context(|| format!("cannot create {}", args.out.display()))
+        .input()?;
     if let Some(index) = args.only_run {
-        return campaign_replay::replay(&setup, index, &args.out, args.write_plant.as_deref());
+        return campaign_replay::replay(&setup, index, &args.out, args.write_plant.as_deref())
+            .runtime();
     }
     if args.runs == 0 {
-        return Err("--runs must be at least 1".into());
+        return Err(Failure::input(anyhow!("--runs must be at least 1")));
     }
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
-        return Err("--jobs must be at least 1".into());
+        return Err(Failure::input(anyhow!("--jobs must be at least 1")));
     }
-    let (records, paths) = run_parallel(&setup, args, jobs)?;
-    write_outputs(&setup, args, &records, &paths)?;
+    let (records, paths) = run_parallel(&setup, args, jobs).runtime()?;
+    write_outputs(&setup, args, &records, &paths).runtime()?;
     Ok(records.iter().all(|r| r.passed))
 }
 
@@ -184,15 +185,15 @@ fn run_parallel(
     setup: &CampaignSetup,
     args: &CampaignArgs,
     jobs: usize,
-) -> Result<(Vec<RunRecord>, Vec<Path2>), String> {
+) -> anyhow::Result<(Vec<RunRecord>, Vec<Path2>)> {
     let next = AtomicU64::new(0);
-    let (sender, receiver) = mpsc::channel::<Result<RunOutcome, String>>();
+    let (sender, receiver) = mpsc::channel::<Result<RunOutcome, RunError>>();
     let bar = indicatif::ProgressBar::new(args.runs);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{elapsed_precise} [{bar:40}] {pos}/{len} runs, {per_sec}, ETA {eta} {msg}",
         )
-        .map_err(|e| e.to_string())?
+        .context("progress bar template")?
         .progress_chars("=> "),
     );
     let mut results: Vec<(RunRecord, Path2)> = Vec::with_capacity(args.runs as usize);
@@ -231,13 +232,13 @@ fn run_parallel(
                     bar.set_message(format!("({failed} failed)"));
                     bar.inc(1);
                 }
-                Err(message) => failure = Some(message),
+                Err(error) => failure = Some(error),
             }
         }
     });
     bar.finish_and_clear();
-    if let Some(message) = failure {
-        return Err(message);
+    if let Some(error) = failure {
+        return Err(error.into());
     }
     results.sort_by_key(|(r, _)| r.index);
     Ok(results.into_iter().unzip())
@@ -248,14 +249,14 @@ fn write_outputs(
     args: &CampaignArgs,
     records: &[RunRecord],
     paths: &[Path2],
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let write = |name: &str, text: &str| {
         let path = args.out.join(name);
-        std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
     };
     let mut lines = Vec::new();
     for record in records {
-        serde_json::to_writer(&mut lines, record).map_err(|e| e.to_string())?;
+        serde_json::to_writer(&mut lines, record)?;
         lines.push(b'\n');
     }
     write("runs.jsonl", &String::from_utf8_lossy(&lines))?;
@@ -278,10 +279,7 @@ fn write_outputs(
     );
     let markdown = summary.markdown(records, &heading);
     write("summary.md", &markdown)?;
-    write(
-        "summary.json",
-        &serde_json::to_string(&summary).map_err(|e| e.to_string())?,
-    )?;
+    write("summary.json", &serde_json::to_string(&summary)?)?;
     let worst: Vec<(String, &[[f64; 2]])> = summary
         .worst
         .iter()

@@ -3,10 +3,11 @@
 
 use std::path::Path;
 
+use anyhow::Context;
 use cis_planner::campaign::processes::{perception_flags, plant_file, sim_flags};
 use cis_planner::campaign::run::{jitter_settings, sensor_settings, CampaignSetup, RunOutcome};
 
-pub fn write(path: &Path, outcome: &RunOutcome, setup: &CampaignSetup) -> Result<(), String> {
+pub fn write(path: &Path, outcome: &RunOutcome, setup: &CampaignSetup) -> anyhow::Result<()> {
     let record = &outcome.record;
     let sensor = sensor_settings(
         &record.plant,
@@ -15,7 +16,7 @@ pub fn write(path: &Path, outcome: &RunOutcome, setup: &CampaignSetup) -> Result
     );
     let jitter = jitter_settings(&record.plant, record.seeds.jitter);
     std::fs::write(path, plant_file(&outcome.plant, &sensor))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        .with_context(|| format!("cannot write {}", path.display()))?;
     let four_wheel = if setup.controller.four_wheel {
         " --four-wheel"
     } else {

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use anyhow::Context;
 use cis_core::road::Scenario;
 use cis_planner::campaign::summary::{Bin, Summary};
 use cis_planner::campaign::RunRecord;
@@ -51,8 +52,8 @@ impl RoadView {
     }
 }
 
-fn draw_error(path: &Path, e: impl std::fmt::Display) -> String {
-    format!("cannot draw {}: {e}", path.display())
+fn draw_error(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("cannot draw {}: {e}", path.display())
 }
 
 /// Writes the four plots into `out`.
@@ -62,7 +63,7 @@ pub fn write_all(
     records: &[RunRecord],
     scenario: &Scenario,
     worst: &[(String, &[[f64; 2]])],
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     rate_plot(
         &out.join("success_vs_mu.svg"),
         "Pass rate against the plant's friction (planner assumes 0.8)",
@@ -80,13 +81,13 @@ pub fn write_all(
     worst_runs(&out.join("worst_runs.svg"), scenario, worst)
 }
 
-fn write_svg(path: &Path, svg: String) -> Result<(), String> {
-    std::fs::write(path, svg).map_err(|e| format!("cannot write {}: {e}", path.display()))
+fn write_svg(path: &Path, svg: String) -> anyhow::Result<()> {
+    std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Pass rate per bin, a point at the bin's centre with its interval; a
 /// parameter that did not vary gives a note instead of bins.
-fn rate_plot(path: &Path, title: &str, x_label: &str, bins: &[Bin]) -> Result<(), String> {
+fn rate_plot(path: &Path, title: &str, x_label: &str, bins: &[Bin]) -> anyhow::Result<()> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
@@ -146,7 +147,7 @@ fn rate_plot(path: &Path, title: &str, x_label: &str, bins: &[Bin]) -> Result<()
 }
 
 /// Histogram of the runs' peak slip, 0.25 deg bins.
-fn histogram(path: &Path, slips: &[f64]) -> Result<(), String> {
+fn histogram(path: &Path, slips: &[f64]) -> anyhow::Result<()> {
     const WIDTH_DEG: f64 = 0.25;
     let finite: Vec<f64> = slips.iter().copied().filter(|s| s.is_finite()).collect();
     let top = finite.iter().copied().fold(8.0f64, f64::max);
@@ -210,7 +211,7 @@ fn worst_runs(
     path: &Path,
     scenario: &Scenario,
     runs: &[(String, &[[f64; 2]])],
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let all: Vec<[f64; 2]> = runs.iter().flat_map(|(_, p)| p.iter().copied()).collect();
     let view = RoadView::around(scenario, &all);
     let points = view

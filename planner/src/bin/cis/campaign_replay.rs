@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use anyhow::Context;
 use cis_core::model::slip_angles_rad;
 use cis_core::state::{DELTA_F, DELTA_R, X, Y};
 use cis_planner::campaign::run::{CampaignSetup, RunOutcome};
@@ -17,7 +18,7 @@ pub fn replay(
     index: u64,
     out: &Path,
     write_plant: Option<&Path>,
-) -> Result<bool, String> {
+) -> anyhow::Result<bool> {
     let outcome = setup.run(index, &out.display().to_string())?;
     let RunOutcome {
         record,
@@ -65,7 +66,7 @@ pub fn replay(
     });
     let json_path = out.join(format!("run-{index}.json"));
     std::fs::write(&json_path, report.to_string())
-        .map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
+        .with_context(|| format!("cannot write {}", json_path.display()))?;
     let svg_path = out.join(format!("run-{index}.svg"));
     plot_run(setup, &outcome, &svg_path)?;
     if let Some(path) = write_plant {
@@ -90,7 +91,7 @@ pub fn replay(
     );
     println!(
         "cis campaign: plant {}",
-        serde_json::to_string(&record.plant).map_err(|e| e.to_string())?
+        serde_json::to_string(&record.plant)?
     );
     println!(
         "cis campaign: wrote {} and {}",
@@ -100,7 +101,7 @@ pub fn replay(
     Ok(record.passed)
 }
 
-fn plot_run(setup: &CampaignSetup, outcome: &RunOutcome, path: &Path) -> Result<(), String> {
+fn plot_run(setup: &CampaignSetup, outcome: &RunOutcome, path: &Path) -> anyhow::Result<()> {
     let params = &outcome.plant.params;
     let actual: Vec<TrajectoryPoint> = outcome
         .trace
@@ -146,7 +147,7 @@ fn plot_run(setup: &CampaignSetup, outcome: &RunOutcome, path: &Path) -> Result<
         actual: Some(&actual),
         slip_limit_deg: 8.0,
     };
-    plot::render_svg(path, &data).map_err(|e| e.to_string())
+    Ok(plot::render_svg(path, &data)?)
 }
 
 fn actual_xy(points: &[TrajectoryPoint]) -> Vec<[f64; 2]> {

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use cis_core::braking::DEFAULT_DELAY_S;
+use anyhow::{anyhow, Context};
+use cis_cli::exit::{Classify, Failure};
+use cis_core::braking::{BrakingError, DEFAULT_DELAY_S};
 use cis_core::road::{LaneChangeSide, RoadSpec, RADIUS_RANGE_M, SPEED_RANGE_M_S};
 use cis_planner::envelope::{
     braking_boundary_m, run_envelope, Axis, CellResult, CellSetup, EnvelopeMap, Grid, MapKey,
@@ -94,18 +96,27 @@ pub struct EnvelopeArgs {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Radius(Option<f64>);
 
-fn parse_radius(text: &str) -> Result<Radius, String> {
+/// A `--radius` value that is not a radius (clap names the flag).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum RadiusError {
+    #[error("`{0}` is neither metres nor `straight`")]
+    NotANumber(String),
+    #[error("{value} m must be in [{}, {}]", RADIUS_RANGE_M.0, RADIUS_RANGE_M.1)]
+    OutOfRange { value: f64 },
+}
+
+fn parse_radius(text: &str) -> Result<Radius, RadiusError> {
     if text.eq_ignore_ascii_case("straight") {
         return Ok(Radius(None));
     }
     let value: f64 = text
         .parse()
-        .map_err(|_| format!("`{text}` is neither metres nor `straight`"))?;
+        .map_err(|_| RadiusError::NotANumber(text.to_owned()))?;
     let (low, high) = RADIUS_RANGE_M;
     if value.is_finite() && (low..=high).contains(&value) {
         Ok(Radius(Some(value)))
     } else {
-        Err(format!("{value} m must be in [{low}, {high}]"))
+        Err(RadiusError::OutOfRange { value })
     }
 }
 
@@ -135,14 +146,11 @@ struct MapReport<'a> {
 pub fn run(args: &EnvelopeArgs) -> ExitCode {
     match envelope(args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("cis envelope: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("cis envelope"),
     }
 }
 
-fn grid(args: &EnvelopeArgs) -> Result<Grid, String> {
+fn grid(args: &EnvelopeArgs) -> anyhow::Result<Grid> {
     let distances = Axis {
         from: args.distance_from,
         to: args.distance_to,
@@ -154,18 +162,14 @@ fn grid(args: &EnvelopeArgs) -> Result<Grid, String> {
         step: args.speed_step,
     };
     Ok(Grid {
-        distances_m: distances
-            .values(
-                ["--distance-from", "--distance-to", "--distance-step"],
-                DISTANCE_RANGE_M,
-            )
-            .map_err(|e| e.to_string())?,
-        speeds_m_s: speeds
-            .values(
-                ["--speed-from", "--speed-to", "--speed-step"],
-                SPEED_RANGE_M_S,
-            )
-            .map_err(|e| e.to_string())?,
+        distances_m: distances.values(
+            ["--distance-from", "--distance-to", "--distance-step"],
+            DISTANCE_RANGE_M,
+        )?,
+        speeds_m_s: speeds.values(
+            ["--speed-from", "--speed-to", "--speed-step"],
+            SPEED_RANGE_M_S,
+        )?,
     })
 }
 
@@ -195,49 +199,60 @@ fn maps(args: &EnvelopeArgs) -> Vec<MapKey> {
     keys
 }
 
-/// The braking set-up's errors in terms of the flags.
-fn setup(args: &EnvelopeArgs) -> Result<CellSetup, String> {
-    let setup = CellSetup::seed(args.brake_fraction, args.brake_delay).map_err(|e| {
-        if e.starts_with("delay_s") {
-            format!("--brake-delay {}: must be in [0, 2] s", args.brake_delay)
-        } else if e.starts_with("deceleration_fraction") {
-            format!(
-                "--brake-fraction {}: must be in (0, 1]",
-                args.brake_fraction
-            )
-        } else {
-            e
-        }
-    })?;
+/// The braking set-up's error in terms of the flag behind the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum BrakeFlagError {
+    #[error("--brake-delay {0}: must be in [0, 2] s")]
+    Delay(f64),
+    #[error("--brake-fraction {0}: must be in (0, 1]")]
+    Fraction(f64),
+    /// A field no flag sets (the planner's friction).
+    #[error(transparent)]
+    Other(BrakingError),
+}
+
+fn setup(args: &EnvelopeArgs) -> Result<CellSetup, BrakeFlagError> {
+    let setup =
+        CellSetup::seed(args.brake_fraction, args.brake_delay).map_err(|e| match e.name {
+            "delay_s" => BrakeFlagError::Delay(args.brake_delay),
+            "deceleration_fraction" => BrakeFlagError::Fraction(args.brake_fraction),
+            _ => BrakeFlagError::Other(e),
+        })?;
     Ok(setup.with_solver(args.solver))
 }
 
-fn envelope(args: &EnvelopeArgs) -> Result<(), String> {
-    let grid = grid(args)?;
-    let setup = setup(args)?;
+/// The flags and `--out` are the user's input; the cells and the files
+/// the run's.
+fn envelope(args: &EnvelopeArgs) -> Result<(), Failure> {
+    let grid = grid(args).input()?;
+    let setup = setup(args).input()?;
     let maps = maps(args);
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
-        return Err("--jobs 0: must be at least 1".into());
+        return Err(Failure::input(anyhow!("--jobs 0: must be at least 1")));
     }
     std::fs::create_dir_all(&args.out)
-        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+        .with_context(|| format!("cannot create {}", args.out.display()))
+        .input()?;
     let total = (grid.cells() * maps.len()) as u64;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{elapsed_precise} [{bar:40}] {pos}/{len} cells, {per_sec}, ETA {eta}",
         )
-        .map_err(|e| e.to_string())?
+        .context("progress bar template")
+        .runtime()?
         .progress_chars("=> "),
     );
     let started = Instant::now();
-    let results = run_envelope(&setup, &maps, &grid, jobs, &|_| bar.inc(1))?;
+    let results = run_envelope(&setup, &maps, &grid, jobs, &|_| bar.inc(1))
+        .map_err(anyhow::Error::msg)
+        .runtime()?;
     let elapsed_s = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    write_outputs(args, &setup, &grid, &results, jobs, elapsed_s)
+    write_outputs(args, &setup, &grid, &results, jobs, elapsed_s).runtime()
 }
 
 fn write_outputs(
@@ -247,12 +262,12 @@ fn write_outputs(
     results: &[EnvelopeMap],
     jobs: usize,
     elapsed_s: f64,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let boundary_m = grid
         .speeds_m_s
         .iter()
         .map(|&v| braking_boundary_m(setup, v))
-        .collect::<Result<Vec<f64>, String>>()?;
+        .collect::<Result<Vec<f64>, _>>()?;
     let curve = boundary_curve(setup, grid)?;
     let seed = RoadSpec::default();
     let mut reports = Vec::new();
@@ -300,8 +315,8 @@ fn write_outputs(
         maps: reports,
     };
     let path = args.out.join("envelope.json");
-    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
-    std::fs::write(&path, json).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let json = serde_json::to_string_pretty(&report)?;
+    std::fs::write(&path, json).with_context(|| format!("cannot write {}", path.display()))?;
     println!(
         "cis envelope: {} cells in {elapsed_s:.1} s on {jobs} threads; wrote {}",
         grid.cells() * results.len(),
@@ -312,7 +327,7 @@ fn write_outputs(
 
 /// The braking-only boundary, finely sampled over the map's speeds and
 /// cut where it leaves the map's distances.
-fn boundary_curve(setup: &CellSetup, grid: &Grid) -> Result<Vec<(f64, f64)>, String> {
+fn boundary_curve(setup: &CellSetup, grid: &Grid) -> Result<Vec<(f64, f64)>, BrakingError> {
     let half = |v: &[f64]| match v {
         [a, b, ..] => (b - a) / 2.0,
         _ => 1.0,
@@ -355,4 +370,66 @@ fn summary_line(map: &EnvelopeMap, svg: &str) -> String {
         map.key.slug(),
         map.cells.len()
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: EnvelopeArgs,
+    }
+
+    fn parse(flags: &[&str]) -> EnvelopeArgs {
+        let words = ["envelope", "--out", "/nonexistent/never-written"];
+        Cli::try_parse_from(words.iter().chain(flags).copied())
+            .expect("parses")
+            .args
+    }
+
+    /// The flag was once chosen by the braking error's text (`starts_with`);
+    /// now by its field: the same flag, message and exit code.
+    #[test]
+    fn a_bad_brake_flag_is_named_by_the_errors_field_and_exits_2() {
+        for (flags, message) in [
+            (
+                ["--brake-delay", "-1"],
+                "--brake-delay -1: must be in [0, 2] s",
+            ),
+            (
+                ["--brake-fraction", "1.5"],
+                "--brake-fraction 1.5: must be in (0, 1]",
+            ),
+        ] {
+            let args = parse(&flags);
+            let text = CellSetup::seed(args.brake_fraction, args.brake_delay)
+                .unwrap_err()
+                .to_string();
+            let by_text = if text.starts_with("delay_s") {
+                "--brake-delay"
+            } else {
+                "--brake-fraction"
+            };
+            assert!(message.starts_with(by_text), "{text}");
+            let failure = envelope(&args).unwrap_err();
+            assert_eq!(failure.exit_code(), cis_cli::exit::INPUT_EXIT);
+            assert_eq!(failure.to_string(), message);
+        }
+    }
+
+    #[test]
+    fn a_bad_radius_names_the_value() {
+        assert_eq!(
+            parse_radius("wide").unwrap_err().to_string(),
+            "`wide` is neither metres nor `straight`"
+        );
+        assert_eq!(
+            parse_radius("5").unwrap_err(),
+            RadiusError::OutOfRange { value: 5.0 }
+        );
+        assert_eq!(parse_radius("Straight"), Ok(Radius(None)));
+    }
 }

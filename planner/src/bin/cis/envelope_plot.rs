@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use anyhow::Context;
 use cis_planner::envelope::EnvelopeMap;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -49,8 +50,8 @@ pub struct MapView<'a> {
     pub seed: (f64, f64),
 }
 
-fn draw_error(path: &Path, e: impl std::fmt::Display) -> String {
-    format!("cannot draw {}: {e}", path.display())
+fn draw_error(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("cannot draw {}: {e}", path.display())
 }
 
 /// Half the spacing of `values` (1 for a single value), for cell edges.
@@ -62,7 +63,7 @@ fn half_step(values: &[f64]) -> f64 {
 }
 
 /// Writes the heat map of `map` to `path`.
-pub fn heat_map(path: &Path, map: &EnvelopeMap, view: &MapView) -> Result<(), String> {
+pub fn heat_map(path: &Path, map: &EnvelopeMap, view: &MapView) -> anyhow::Result<()> {
     let (hx, hy) = (half_step(view.distances_m), half_step(view.speeds_m_s));
     let x0 = view.distances_m.first().copied().unwrap_or(0.0) - hx;
     let x1 = view.distances_m.last().copied().unwrap_or(0.0) + hx;
@@ -137,7 +138,7 @@ pub fn heat_map(path: &Path, map: &EnvelopeMap, view: &MapView) -> Result<(), St
         colour_bar(&bar, view.slip_limit_deg).map_err(|e| draw_error(path, e))?;
         root.present().map_err(|e| draw_error(path, e))?;
     }
-    std::fs::write(path, svg).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Names the two sides of the braking boundary at its middle: the

@@ -7,6 +7,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::{anyhow, Context};
+use cis_cli::exit::{Classify, Failure};
 use cis_core::body::BodyGeometry;
 use cis_core::state::{StateVector, NX};
 use cis_core::VehicleParams;
@@ -47,27 +49,27 @@ pub fn run(args: &JudgeArgs) -> ExitCode {
                 ExitCode::from(1)
             }
         }
-        Err(message) => {
-            eprintln!("cis judge: {message}");
-            ExitCode::from(2)
-        }
+        Err(failure) => failure.report("cis judge"),
     }
 }
 
-fn judged(args: &JudgeArgs) -> Result<(bool, String), String> {
+/// The verdict and its JSON; the file is the user's input.
+fn judged(args: &JudgeArgs) -> Result<(bool, String), Failure> {
     let name = args.file.display();
-    let text =
-        std::fs::read_to_string(&args.file).map_err(|e| format!("cannot read {name}: {e}"))?;
+    let text = std::fs::read_to_string(&args.file)
+        .with_context(|| format!("cannot read {name}"))
+        .input()?;
     let report: SimReport = serde_json::from_str(&text)
-        .map_err(|e| format!("{name} is not a vehicle-sim trajectory: {e}"))?;
+        .with_context(|| format!("{name} is not a vehicle-sim trajectory"))
+        .input()?;
     // The state's columns follow the time column, in the model's order.
     let expected = cis_core::state::NAMES;
     if report.columns.get(1..=NX).is_none_or(|c| c != expected) {
-        return Err(format!(
+        return Err(Failure::input(anyhow!(
             "{name}: columns {:?} do not start with t, {}",
             report.columns,
             expected.join(", ")
-        ));
+        )));
     }
     let states = report
         .trajectory
@@ -76,11 +78,12 @@ fn judged(args: &JudgeArgs) -> Result<(bool, String), String> {
         .map(|(i, row)| {
             row.get(1..=NX)
                 .and_then(|s| StateVector::try_from(s).ok())
-                .ok_or_else(|| format!("{name}: trajectory row {i} has {} values", row.len()))
+                .ok_or_else(|| anyhow!("{name}: trajectory row {i} has {} values", row.len()))
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect::<Result<Vec<_>, _>>()
+        .input()?;
     if states.is_empty() {
-        return Err(format!("{name}: the trajectory is empty"));
+        return Err(Failure::input(anyhow!("{name}: the trajectory is empty")));
     }
     let count = |kind: &str| report.commands.get(kind).copied().unwrap_or(0);
     let commands = CommandCounts {
@@ -92,7 +95,7 @@ fn judged(args: &JudgeArgs) -> Result<(bool, String), String> {
         brake: count("brake"),
         brake_requests: report.brake_requests,
     };
-    let scenario = campaign_scenario()?;
+    let scenario = campaign_scenario().runtime()?;
     let metrics = judge(
         &states,
         &report.plant.params,

@@ -13,6 +13,8 @@ mod report;
 
 use std::process::ExitCode;
 
+use anyhow::Context;
+use cis_cli::exit::{Classify, Failure};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -45,27 +47,17 @@ struct AuditArgs {
     json: bool,
 }
 
-fn audit(args: &AuditArgs) -> ExitCode {
-    let text = match std::fs::read_to_string(&args.file) {
-        Ok(text) => text,
-        Err(e) => {
-            eprintln!("cis audit: cannot read {}: {e}", args.file.display());
-            return ExitCode::from(2);
-        }
-    };
+fn audit(args: &AuditArgs) -> Result<(), Failure> {
+    let text = std::fs::read_to_string(&args.file)
+        .with_context(|| format!("cannot read {}", args.file.display()))
+        .input()?;
     let summary = cis_planner::audit::summarise(&text);
     if args.json {
-        match serde_json::to_string(&summary) {
-            Ok(json) => println!("{json}"),
-            Err(e) => {
-                eprintln!("cis audit: {e}");
-                return ExitCode::from(2);
-            }
-        }
+        println!("{}", serde_json::to_string(&summary).runtime()?);
     } else {
         print!("{summary}");
     }
-    ExitCode::SUCCESS
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -75,7 +67,10 @@ fn main() -> ExitCode {
     cis_cli::logging::init(cis_cli::logging::TOOL_DEFAULT);
     match cli.command {
         Command::Plan(args) => plan_cmd::run(&args),
-        Command::Audit(args) => audit(&args),
+        Command::Audit(args) => match audit(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(failure) => failure.report("cis audit"),
+        },
         Command::Campaign(args) => campaign_cmd::run(&args),
         Command::Envelope(args) => envelope_cmd::run(&args),
         Command::Judge(args) => judge_cmd::run(&args),

@@ -3,6 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::{anyhow, Context};
+use cis_cli::exit::{Classify, Failure};
 use cis_cli::road::{RoadArgs, SideArgs};
 use cis_core::road::{generate, RoadError, RoadSpec, SPEED_RANGE_M_S};
 use cis_planner::cli::RobustArgs;
@@ -66,14 +68,15 @@ pub struct PlanArgs {
 }
 
 pub fn run(args: &PlanArgs) -> ExitCode {
-    if let Err(e) = check_speed("--speed", args.speed) {
-        eprintln!("cis plan: {e}");
-        return ExitCode::from(2);
-    }
-    if let Err(e) = args.road.check() {
-        eprintln!("cis plan: {e}");
-        return ExitCode::from(2);
-    }
+    plan(args).unwrap_or_else(|failure| failure.report("cis plan"))
+}
+
+/// The exit code of a plan made (1 if the verifier rejected it); the flags
+/// and the `--actual` file are the user's input, the solve and the plot
+/// the run's.
+fn plan(args: &PlanArgs) -> Result<ExitCode, Failure> {
+    check_speed("--speed", args.speed).input()?;
+    args.road.check().input()?;
     let spec = RoadSpec {
         radius_m: args.road.radius_m(),
         turn: args.road.turn.into(),
@@ -81,13 +84,7 @@ pub fn run(args: &PlanArgs) -> ExitCode {
         obstacle_m: args.obstacle,
         ..RoadSpec::default()
     };
-    let robust = match args.robust.options() {
-        Ok(robust) => robust,
-        Err(e) => {
-            eprintln!("cis plan: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let robust = args.robust.options().input()?;
     let options = PlannerOptions::builder()
         .robust(robust)
         .four_wheel(args.four_wheel)
@@ -106,29 +103,18 @@ pub fn run(args: &PlanArgs) -> ExitCode {
         })
         .build();
     let spec = spec.at_speed(args.speed, options.horizon.duration_s());
-    let scenario = match generate(&spec, &options.params) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("cis plan: {}", flag_error(&e, &spec));
-            return ExitCode::from(2);
-        }
-    };
-    let mut planner = match Planner::new(options) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("cis plan: cannot start the solver: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let scenario = generate(&spec, &options.params)
+        .map_err(|e| Failure::input(anyhow!(flag_error(&e, &spec))))?;
+    // The options come from the flags: a solver that refuses them is the user's.
+    let mut planner = Planner::new(options)
+        .context("cannot start the solver")
+        .input()?;
     let (plan, failure) = match planner.solve(&scenario.initial_state, &scenario.tube, None) {
         Ok(plan) => (plan, None),
         Err(PlanError::Infeasible {
             rejected, reason, ..
         }) => (*rejected, Some(reason)),
-        Err(e) => {
-            eprintln!("cis plan: {e}");
-            return ExitCode::from(1);
-        }
+        Err(e) => return Err(Failure::runtime(e)),
     };
     let params = planner.options().params;
     if args.json {
@@ -138,13 +124,12 @@ pub fn run(args: &PlanArgs) -> ExitCode {
     }
     if let Some(path) = &args.plot {
         let points = report::trajectory_points(&plan, &params);
-        let actual = match args.actual.as_deref().map(report::read_actual).transpose() {
-            Ok(actual) => actual,
-            Err(e) => {
-                eprintln!("cis plan: {e}");
-                return ExitCode::from(2);
-            }
-        };
+        let actual = args
+            .actual
+            .as_deref()
+            .map(report::read_actual)
+            .transpose()
+            .input()?;
         let title = format!(
             "CIS {}: peak slip {:.2} deg ({})",
             args_label(args),
@@ -165,18 +150,15 @@ pub fn run(args: &PlanArgs) -> ExitCode {
             actual: actual.as_deref(),
             slip_limit_deg: planner.options().verifier.slip_limit_deg,
         };
-        if let Err(e) = plot::render_svg(path, &data) {
-            eprintln!("cis plan: {e}");
-            return ExitCode::from(2);
-        }
+        plot::render_svg(path, &data).runtime()?;
     }
-    match failure {
+    Ok(match failure {
         None => ExitCode::SUCCESS,
         Some(reason) => {
             eprintln!("cis plan: infeasible: {reason}");
             ExitCode::from(1)
         }
-    }
+    })
 }
 
 fn args_label(args: &PlanArgs) -> String {
@@ -212,16 +194,21 @@ fn flag_error(error: &RoadError, spec: &RoadSpec) -> String {
     }
 }
 
+/// A speed flag outside [`SPEED_RANGE_M_S`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{flag} {}: must be in [{}, {}] m/s", short(*speed), SPEED_RANGE_M_S.0, SPEED_RANGE_M_S.1)]
+pub struct SpeedFlagError {
+    pub flag: &'static str,
+    pub speed: f64,
+}
+
 /// `flag`'s speed checked against [`SPEED_RANGE_M_S`].
-pub fn check_speed(flag: &str, speed: f64) -> Result<(), String> {
+pub fn check_speed(flag: &'static str, speed: f64) -> Result<(), SpeedFlagError> {
     let (low, high) = SPEED_RANGE_M_S;
     if speed.is_finite() && (low..=high).contains(&speed) {
         Ok(())
     } else {
-        Err(format!(
-            "{flag} {}: must be in [{low}, {high}] m/s",
-            short(speed)
-        ))
+        Err(SpeedFlagError { flag, speed })
     }
 }
 

@@ -54,11 +54,10 @@ pub struct TrajectoryPoint {
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     /// The SVG document was built but could not be written.
-    #[error("cannot write plot {}: {source}", .path.display())]
+    #[error("cannot write plot {}: {cause}", .path.display())]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// plotters reported an error while building the SVG document.
     #[error("cannot draw plot {}: {message}", .path.display())]
@@ -104,9 +103,9 @@ pub fn render_svg(path: &Path, data: &PlotData<'_>) -> Result<(), PlotError> {
                 message: e.to_string(),
             })?;
     }
-    std::fs::write(path, svg).map_err(|source| PlotError::Io {
+    std::fs::write(path, svg).map_err(|cause| PlotError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })
 }
 

@@ -1,5 +1,6 @@
 //! Text and JSON reports of a plan.
 
+use anyhow::Context;
 use cis_core::model::slip_angles_rad;
 use cis_core::state::{DELTA_F, DELTA_R, X, Y};
 use cis_core::{DrivableTube, VehicleParams};
@@ -92,14 +93,14 @@ pub fn trajectory_points(plan: &Plan, params: &VehicleParams) -> Vec<TrajectoryP
 
 /// Reads the actual trajectory written by `vehicle-sim` (rows `[t, x, y,
 /// psi, u, v, omega, delta_f, delta_r, alpha_f_deg, alpha_r_deg]`).
-pub fn read_actual(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+pub fn read_actual(path: &std::path::Path) -> anyhow::Result<Vec<TrajectoryPoint>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let value: Value =
-        serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     let rows = value["trajectory"]
         .as_array()
-        .ok_or_else(|| format!("{}: no \"trajectory\" array", path.display()))?;
+        .with_context(|| format!("{}: no \"trajectory\" array", path.display()))?;
     rows.iter()
         .enumerate()
         .map(|(i, row)| {
@@ -116,7 +117,7 @@ pub fn read_actual(path: &std::path::Path) -> Result<Vec<TrajectoryPoint>, Strin
                     delta_f_deg: n[7].to_degrees(),
                     delta_r_deg: n[8].to_degrees(),
                 }),
-                _ => Err(format!(
+                _ => Err(anyhow::anyhow!(
                     "{}: trajectory row {i} is not 11 numbers",
                     path.display()
                 )),
