@@ -12,7 +12,7 @@ use serde::Serialize;
 
 pub use cell::{braking_boundary_m, solve_cell, CellSetup};
 pub use grid::{Axis, AxisError, Grid};
-pub use run::run_envelope;
+pub use run::{run_envelope, EnvelopeError};
 
 /// What one map holds fixed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -5,9 +5,23 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use super::cell::{solve_cell, CellSetup};
+use super::cell::{solve_cell, CellError, CellSetup};
 use super::{CellResult, EnvelopeMap, Grid, MapKey};
-use crate::Planner;
+use crate::{PlanError, Planner};
+
+/// Why an envelope stopped: the first error of any worker.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum EnvelopeError {
+    #[error("cannot start the planner: {0}")]
+    Planner(PlanError),
+    /// A cell of the map `slug` that the grid's checks should have refused.
+    #[error("{slug}: {cause}")]
+    Cell { slug: String, cause: CellError },
+    #[error("a worker panicked")]
+    WorkerPanicked,
+    #[error("{0}: a cell was not solved")]
+    Unsolved(String),
+}
 
 /// Solves every cell of `maps` over `grid` on `jobs` threads, calling
 /// `progress` once per finished cell (from any thread). The first error
@@ -18,12 +32,12 @@ pub fn run_envelope(
     grid: &Grid,
     jobs: usize,
     progress: &(dyn Fn(&CellResult) + Sync),
-) -> Result<Vec<EnvelopeMap>, String> {
+) -> Result<Vec<EnvelopeMap>, EnvelopeError> {
     let per_map = grid.cells();
     let total = per_map * maps.len();
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<CellResult>>> = Mutex::new(vec![None; total]);
-    let failure: Mutex<Option<String>> = Mutex::new(None);
+    let failure: Mutex<Option<EnvelopeError>> = Mutex::new(None);
     std::thread::scope(|scope| {
         for _ in 0..jobs.clamp(1, total.max(1)) {
             scope.spawn(|| {
@@ -41,12 +55,7 @@ pub fn run_envelope(
                         match setup.planner(key.four_wheel) {
                             Ok(planner) => *slot = Some(planner),
                             Err(e) => {
-                                stop(
-                                    &next,
-                                    total,
-                                    &failure,
-                                    format!("cannot start the planner: {e}"),
-                                );
+                                stop(&next, total, &failure, EnvelopeError::Planner(e));
                                 return;
                             }
                         }
@@ -61,7 +70,13 @@ pub fn run_envelope(
                             }
                         }
                         Err(e) => {
-                            stop(&next, total, &failure, format!("{}: {e}", key.slug()));
+                            let slug = key.slug();
+                            stop(
+                                &next,
+                                total,
+                                &failure,
+                                EnvelopeError::Cell { slug, cause: e },
+                            );
                             return;
                         }
                     }
@@ -69,27 +84,32 @@ pub fn run_envelope(
             });
         }
     });
-    if let Some(message) = failure.into_inner().ok().flatten() {
-        return Err(message);
+    if let Some(error) = failure.into_inner().ok().flatten() {
+        return Err(error);
     }
     let mut cells = results
         .into_inner()
-        .map_err(|_| "a worker panicked".to_owned())?
+        .map_err(|_| EnvelopeError::WorkerPanicked)?
         .into_iter();
     maps.iter()
         .map(|&key| {
             let cells: Option<Vec<CellResult>> = cells.by_ref().take(per_map).collect();
             cells
                 .map(|cells| EnvelopeMap { key, cells })
-                .ok_or_else(|| format!("{}: a cell was not solved", key.slug()))
+                .ok_or_else(|| EnvelopeError::Unsolved(key.slug()))
         })
         .collect()
 }
 
 /// Records the first error and lets the other workers run out of cells.
-fn stop(next: &AtomicUsize, total: usize, failure: &Mutex<Option<String>>, message: String) {
+fn stop(
+    next: &AtomicUsize,
+    total: usize,
+    failure: &Mutex<Option<EnvelopeError>>,
+    error: EnvelopeError,
+) {
     next.store(total, Ordering::Relaxed);
     if let Ok(mut failure) = failure.lock() {
-        failure.get_or_insert(message);
+        failure.get_or_insert(error);
     }
 }

@@ -247,9 +247,7 @@ fn envelope(args: &EnvelopeArgs) -> Result<(), Failure> {
         .progress_chars("=> "),
     );
     let started = Instant::now();
-    let results = run_envelope(&setup, &maps, &grid, jobs, &|_| bar.inc(1))
-        .map_err(anyhow::Error::msg)
-        .runtime()?;
+    let results = run_envelope(&setup, &maps, &grid, jobs, &|_| bar.inc(1)).runtime()?;
     let elapsed_s = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
     write_outputs(args, &setup, &grid, &results, jobs, elapsed_s).runtime()
