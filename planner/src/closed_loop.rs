@@ -59,7 +59,9 @@ pub enum LoopTiming {
 /// The real-time `planner` process's bound on each solve.
 pub const REAL_TIME_DEADLINE: Duration = Duration::from_millis(80);
 
-/// The real-time process's anytime bounds on a warm and a cold solve.
+/// The real-time process's anytime bounds on a warm and a cold solve: about
+/// twice a typical warm solve's, so that only the slow ones stop early; a
+/// cold solve's leaves it one iteration before the deadline.
 pub const REAL_TIME_BUDGET: TimeBudget = TimeBudget {
     warm: Some(Duration::from_millis(15)),
     cold: Some(Duration::from_millis(60)),

@@ -23,14 +23,9 @@ use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-/// A real-time cycle's bound on each solve.
-const DEADLINE: Duration = Duration::from_millis(80);
-/// A real-time cycle's bounds on a solve's wall time: about twice a typical
-/// warm solve's, so that only the slow ones stop early; a cold solve's
-/// leaves it one iteration before the deadline.
-const TIME_BUDGET: TimeBudget = TimeBudget {
-    warm: Some(Duration::from_millis(15)),
-    cold: Some(Duration::from_millis(60)),
+use cis_planner::closed_loop::{
+    REAL_TIME_BUDGET as TIME_BUDGET, REAL_TIME_DEADLINE as DEADLINE,
+    REAL_TIME_DECISION_BUDGET as DECISION_BUDGET,
 };
 
 /// A flag's value out of its range.
@@ -89,6 +84,14 @@ pub struct Args {
     #[arg(long, value_name = "MS",
         value_parser = cis_core::duration::millis)]
     pub cold_time_budget: Option<f64>,
+    /// With several candidate lanes, the cap on each one's cold solve while
+    /// the decision is open (no change under way), ms: the first command
+    /// waits for the slowest candidate, so a candidate cut there answers
+    /// with its verified iterate, or not at all (default 15 in real time,
+    /// none in lockstep; 0 = none).
+    #[arg(long, value_name = "MS",
+        value_parser = cis_core::duration::millis)]
+    pub decision_time_budget: Option<f64>,
     /// Steer the rear axle too.
     #[arg(long)]
     pub four_wheel: bool,
@@ -173,6 +176,12 @@ fn run(args: &Args) -> Result<(), Failure> {
         )
         .input()?,
     };
+    let decision_budget = time_bound(
+        "--decision-time-budget",
+        args.decision_time_budget,
+        Some(DECISION_BUDGET).filter(|_| real_time),
+    )
+    .input()?;
     // Every option is checked before the audit file is touched.
     let robust = args.robust.options().input()?;
     let iteration_budget = args.robust.iteration_budget().input()?;
@@ -230,7 +239,8 @@ fn run(args: &Args) -> Result<(), Failure> {
         },
     };
     // Options the planner refuses are the user's.
-    let controller = Decider::new(|| config.build(), braking).input()?;
+    let mut controller = Decider::new(|| config.build(), braking).input()?;
+    controller.set_decision_time_budget(decision_budget);
 
     let node = cis_transport::create_node("planner").map_err(transport_failure)?;
     let tubes: Receiver<TubeMsg> =
