@@ -10,9 +10,12 @@
 //! JSON Schema (`schema`).
 
 pub mod attachment;
+pub mod channels;
 pub mod config;
 pub mod cycles;
 pub mod foxglove;
+pub mod live;
+pub mod outputs;
 pub mod record;
 pub mod schema;
 

@@ -13,14 +13,15 @@ use zenoh::bytes::Encoding;
 use zenoh::key_expr::KeyExpr;
 use zenoh::Wait;
 
-use crate::record::SlipSample;
+use crate::channels::SlipSample;
 
 /// The command that rewrites the committed schemas from the types.
 pub const REGENERATE: &str =
     "cargo run --release -p bridge --bin cis-schemas -- --write deploy/schemas";
 
-/// The recorder's derived channels, in MCAP recordings only (not on
-/// Zenoh): the slips, the Foxglove scene and the car's transform.
+/// The derived channels (`crate::channels`), in MCAP recordings and the
+/// live view only (not on Zenoh): the slips, the Foxglove scene and the
+/// car's transform.
 pub const SLIP_CHANNEL: &str = "slip";
 pub const SCENE_CHANNEL: &str = "scene";
 pub const TF_CHANNEL: &str = "tf";

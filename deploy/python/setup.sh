@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent: a virtual environment in target/python with the pinned
-# packages of deploy/python/requirements.txt (eclipse-zenoh, jsonschema).
+# packages of deploy/python/requirements.txt (eclipse-zenoh, jsonschema,
+# websockets).
 # Prints the environment's python.
 set -euo pipefail
 cd "$(dirname "$0")/../.."

@@ -45,6 +45,10 @@ struct Args {
     /// Record every received message to this MCAP file (opens in Foxglove).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// Serve the recording's channels live over the Foxglove WebSocket
+    /// protocol on this address, e.g. 0.0.0.0:8765 (Foxglove: Open connection).
+    #[arg(long, value_name = "IP:PORT", conflicts_with = "raw_json_mirror")]
+    foxglove_ws: Option<std::net::SocketAddr>,
     /// Give up (exit 3) if nothing at all arrived within this long, s.
     #[arg(long, value_name = "S",
         value_parser = cis_core::duration::seconds)]
@@ -129,6 +133,14 @@ fn main() -> ExitCode {
 
 fn run(args: &Args) -> Result<(), MonitorError> {
     check_vehicle_id(&args.vehicle_id)?;
+    // First: a bad address fails before the session or any file is opened.
+    let live = args
+        .foxglove_ws
+        .map(|address| cis_bridge::live::LiveView::start(address, &args.vehicle_id))
+        .transpose()?;
+    if let Some(live) = &live {
+        tracing::info!(port = live.port(), "live view listening");
+    }
     let session = cis_bridge::open_session(args.zenoh_config.as_deref(), &[], &args.connect)?;
     if args.raw_json_mirror {
         return Ok(raw_json_mirror(args, session)?);
@@ -155,11 +167,12 @@ fn run(args: &Args) -> Result<(), MonitorError> {
     let mut cycles = 0u64;
     let mut last_sample = None::<Instant>;
     let started = Instant::now();
-    let mut recorder = args
+    let recorder = args
         .record
         .as_deref()
         .map(|p| cis_bridge::record::Recorder::create(p, &args.vehicle_id))
         .transpose()?;
+    let mut outputs = cis_bridge::outputs::Outputs::new(recorder, live);
     loop {
         if args.cycles.is_some_and(|n| cycles >= n) {
             break;
@@ -229,20 +242,20 @@ fn run(args: &Args) -> Result<(), MonitorError> {
             _ => wire::decode::<wire::CommandMsg>(&bytes)
                 .map(|m| to_record = serde_json::to_value(m).ok()),
         };
-        if let (Some(recorder), Ok(())) = (recorder.as_mut(), &decoded) {
+        if outputs.any() && decoded.is_ok() {
             match (topic.as_str(), &latest_state, to_record) {
-                ("state", Some(state), _) => recorder.record_state(state, now_ns)?,
+                ("state", Some(state), _) => outputs.record_state(state, now_ns)?,
                 ("tube", _, _) => {
                     if let Some(tube) = &tube_to_record {
-                        recorder.record_tube(tube, now_ns)?
+                        outputs.record_tube(tube, now_ns)?
                     }
                 }
                 ("plan", _, _) => {
                     if let Some(plan) = &plan_to_record {
-                        recorder.record_plan(plan, now_ns)?
+                        outputs.record_plan(plan, now_ns)?
                     }
                 }
-                (_, _, Some(value)) => recorder.record(&topic, &value, header.stamp_ns, now_ns)?,
+                (_, _, Some(value)) => outputs.record(&topic, &value, header.stamp_ns, now_ns)?,
                 _ => {}
             }
         }
@@ -256,9 +269,7 @@ fn run(args: &Args) -> Result<(), MonitorError> {
         print_cycle(args, &cycle);
     }
     print_summary(args, &stats, cycles);
-    if let Some(recorder) = recorder {
-        recorder.finish()?;
-    }
+    outputs.finish()?;
     session
         .close()
         .wait()
