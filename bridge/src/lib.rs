@@ -10,9 +10,12 @@
 //! JSON Schema (`schema`).
 
 pub mod attachment;
+pub mod channels;
 pub mod config;
 pub mod cycles;
 pub mod foxglove;
+pub mod live;
+pub mod outputs;
 pub mod record;
 pub mod schema;
 
@@ -162,6 +165,26 @@ impl From<SessionError> for Failure {
 impl From<ZenohError> for Failure {
     fn from(error: ZenohError) -> Self {
         Failure::runtime(error)
+    }
+}
+
+impl From<live::LiveError> for Failure {
+    /// An address that cannot be listened on is the user's flag.
+    fn from(error: live::LiveError) -> Self {
+        match error {
+            live::LiveError::Listen { .. } => Failure::input(error),
+            live::LiveError::Channel { .. } => Failure::runtime(error),
+        }
+    }
+}
+
+impl From<outputs::OutputError> for Failure {
+    fn from(error: outputs::OutputError) -> Self {
+        match error {
+            outputs::OutputError::Record(e) => e.into(),
+            outputs::OutputError::Live(e) => e.into(),
+            outputs::OutputError::Convert(_) => Failure::runtime(error),
+        }
     }
 }
 
