@@ -147,3 +147,36 @@ fn no_feasible_candidate_brakes_fully_and_is_flagged() {
     assert_eq!(decided.command.kind, CommandKind::Fallback);
     assert!(decided.command.brake_request);
 }
+
+#[test]
+fn the_decision_cap_cuts_each_candidates_cold_solve_only_while_several_are_open() {
+    use cis_planner::PlanStatus;
+    let cap = Some(std::time::Duration::from_nanos(1));
+    let both = [LaneChangeSide::Outside, LaneChangeSide::Inside];
+    // Two candidates, no change under way: each stops at its first
+    // iteration past the cap (the first), as at a time budget.
+    let mut capped = decider();
+    capped.set_decision_time_budget(cap);
+    let (message_both, state) = message(55.0, &both);
+    let decided = capped.cycle(0, &state, &message_both);
+    assert_eq!(decided.record.candidates.len(), 2);
+    for c in &decided.record.candidates {
+        assert_eq!(c.status, PlanStatus::TimeBudgetSpent, "{c:?}");
+    }
+    // Without the cap the same cycle converges on both sides.
+    let mut uncapped = decider();
+    let decided = uncapped.cycle(0, &state, &message_both);
+    for c in &decided.record.candidates {
+        assert_eq!(c.status, PlanStatus::Converged, "{c:?}");
+        assert!(c.verified && c.iterations > 1, "{c:?}");
+    }
+    // One candidate: nothing to decide between, so no cap.
+    let mut single = decider();
+    single.set_decision_time_budget(cap);
+    let (message_one, state) = message(55.0, &[LaneChangeSide::Outside]);
+    let decided = single.cycle(0, &state, &message_one);
+    assert_eq!(decided.record.decision, DecisionKind::Steer);
+    let c = &decided.record.candidates[0];
+    assert_eq!(c.status, PlanStatus::Converged, "{c:?}");
+    assert!((c.peak_slip_deg.unwrap() - 2.534).abs() < 0.01, "{c:?}");
+}
