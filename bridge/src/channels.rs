@@ -69,10 +69,21 @@ pub struct ChannelSchema {
     pub text: String,
 }
 
+/// Why a message could not become channel messages.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ChannelError {
+    #[error("no schema for channel {0:?}")]
+    NoSchema(String),
+    #[error("no channel for topic {0:?}")]
+    NoChannel(String),
+    #[error("JSON of a message: {0}")]
+    Json(String),
+}
+
 /// The schema of a channel of [`ALL`].
-pub fn channel_schema(channel: &str) -> Result<ChannelSchema, String> {
-    let schema = schema::topic_schema(channel)
-        .ok_or_else(|| format!("no schema for channel {channel:?}"))?;
+pub fn channel_schema(channel: &str) -> Result<ChannelSchema, ChannelError> {
+    let schema =
+        schema::topic_schema(channel).ok_or_else(|| ChannelError::NoSchema(channel.to_owned()))?;
     Ok(ChannelSchema {
         name: schema::schema_name(channel),
         encoding: "jsonschema",
@@ -85,8 +96,8 @@ pub fn topic_name(vehicle_id: &str, channel: &str) -> String {
     format!("/cis/{vehicle_id}/{channel}")
 }
 
-fn json_of<T: serde::Serialize>(value: &T) -> Result<serde_json::Value, String> {
-    serde_json::to_value(value).map_err(|e| format!("JSON of a message: {e}"))
+fn json_of<T: serde::Serialize>(value: &T) -> Result<serde_json::Value, ChannelError> {
+    serde_json::to_value(value).map_err(|e| ChannelError::Json(e.to_string()))
 }
 
 /// Turns received messages into channel messages; keeps what the derived
@@ -100,7 +111,10 @@ pub struct Channels {
 impl Channels {
     /// The channel messages of one received message: the topic's own, then
     /// what is derived from it.
-    pub fn messages(&mut self, received: Received<'_>) -> Result<Vec<ChannelMessage>, String> {
+    pub fn messages(
+        &mut self,
+        received: Received<'_>,
+    ) -> Result<Vec<ChannelMessage>, ChannelError> {
         let message = |channel, json, published_ns| ChannelMessage {
             channel,
             json,
@@ -150,7 +164,7 @@ impl Channels {
                     .iter()
                     .copied()
                     .find(|t| *t == topic)
-                    .ok_or_else(|| format!("no channel for topic {topic:?}"))?;
+                    .ok_or_else(|| ChannelError::NoChannel(topic.to_owned()))?;
                 vec![message(channel, json, published_ns)]
             }
         })

@@ -41,8 +41,10 @@ impl LiveView {
         let context = Context::new();
         let mut by_name = BTreeMap::new();
         for channel in channels::ALL {
-            let schema = channels::channel_schema(channel)
-                .map_err(|cause| LiveError::Channel { channel, cause })?;
+            let schema = channels::channel_schema(channel).map_err(|e| LiveError::Channel {
+                channel,
+                cause: e.to_string(),
+            })?;
             let raw = context
                 .channel_builder(channels::topic_name(vehicle_id, channel))
                 .message_encoding("json")

@@ -17,7 +17,7 @@ pub enum OutputError {
     Live(#[from] LiveError),
     /// A received message could not be turned into channel messages.
     #[error("channel message: {0}")]
-    Convert(String),
+    Convert(#[from] crate::channels::ChannelError),
 }
 
 pub struct Outputs {
@@ -45,10 +45,7 @@ impl Outputs {
         if !self.any() {
             return Ok(());
         }
-        let messages = self
-            .channels
-            .messages(received)
-            .map_err(OutputError::Convert)?;
+        let messages = self.channels.messages(received)?;
         for message in messages {
             if let Some(recorder) = self.recorder.as_mut() {
                 recorder.record(&message, received_ns)?;

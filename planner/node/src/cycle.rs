@@ -10,7 +10,7 @@ use cis_core::wire::{
 use cis_planner::audit::AuditHandle;
 use cis_planner::decider::{DecidedCycle, Decider};
 use cis_transport::receiver::ReceiveCounters;
-use cis_transport::{monotonic_ns, services, Sender};
+use cis_transport::{monotonic_ns, services, Sender, TransportError};
 use iceoryx2::prelude::*;
 use serde_json::Value;
 use tracing::field::Empty;
@@ -75,7 +75,7 @@ impl Loop {
         controller: Decider,
         deadline: Option<Duration>,
         (audit, audit_lines): (AuditHandle, std::io::BufWriter<std::fs::File>),
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TransportError> {
         let id = args.publisher_id.unwrap_or_else(std::process::id);
         Ok(Self {
             lockstep: args.lockstep,
@@ -83,9 +83,9 @@ impl Loop {
             max_tube_age_ns: (args.max_tube_age * 1e6) as u64,
             deadline,
             controller,
-            commands: Sender::new(node, services::COMMAND, id).map_err(|e| e.to_string())?,
-            plans: Sender::new(node, services::PLAN, id).map_err(|e| e.to_string())?,
-            audits: Sender::new(node, services::AUDIT, id).map_err(|e| e.to_string())?,
+            commands: Sender::new(node, services::COMMAND, id)?,
+            plans: Sender::new(node, services::PLAN, id)?,
+            audits: Sender::new(node, services::AUDIT, id)?,
             audit,
             audit_lines,
             pending: None,
@@ -132,14 +132,9 @@ impl Loop {
         self.tube = Some(tube);
     }
 
-    pub fn counters(
-        &mut self,
-        states: ReceiveCounters,
-        tubes: ReceiveCounters,
-    ) -> Result<(), String> {
+    pub fn counters(&mut self, states: ReceiveCounters, tubes: ReceiveCounters) {
         self.dropped = states.out_of_order + tubes.out_of_order;
         self.rejected = states.rejected + tubes.rejected;
-        Ok(())
     }
 
     /// How much longer a real-time cycle waits for its tube, if one waits.
@@ -155,7 +150,7 @@ impl Loop {
     }
 
     /// Plans the pending cycle if its inputs are there.
-    pub fn try_plan(&mut self) -> Result<(), String> {
+    pub fn try_plan(&mut self) -> Result<(), TransportError> {
         let Some(state) = self.pending else {
             return Ok(());
         };
@@ -180,8 +175,7 @@ impl Loop {
                         header: self.commands.next_header(),
                         ..answer
                     })
-                    .map(|_| ())
-                    .map_err(|e| e.to_string());
+                    .map(|_| ());
             }
         }
         let tube_behind = self.tube.as_ref().is_none_or(|t| t.cycle < state.cycle);
@@ -222,7 +216,7 @@ impl Loop {
         }
     }
 
-    fn run_cycle(&mut self, state: StateMsg) -> Result<(), String> {
+    fn run_cycle(&mut self, state: StateMsg) -> Result<(), TransportError> {
         let taken_ns = monotonic_ns();
         // Every measured cycle-start state feeds the estimator, whatever
         // is then planned from it.
@@ -376,7 +370,7 @@ impl Loop {
                 solve_ns: (decision.solve_s * 1e9) as u64,
                 decision: decided.record.clone(),
             };
-            self.plans.send(&message).map_err(|e| e.to_string())?;
+            self.plans.send(&message)?;
         }
         drop(publish);
         let state_to_command_ns = published_ns.saturating_sub(state.header.stamp_ns);
@@ -407,7 +401,7 @@ impl Loop {
     /// fallback) and plan the one after, from where that command takes the
     /// car, with one more cycle of time. The SQP's cold solve fits one
     /// cycle. Lockstep answers this cycle: the sim waits.
-    fn target(&mut self, state: &StateMsg, tube: &TubeMsg) -> Result<Target, String> {
+    fn target(&mut self, state: &StateMsg, tube: &TubeMsg) -> Result<Target, TransportError> {
         if self.lockstep {
             return Ok(Target {
                 cycle: state.cycle,
@@ -456,7 +450,7 @@ impl Loop {
         kind: CommandKind,
         rates: cis_core::state::SteeringRates,
         brake_request: bool,
-    ) -> Result<CommandMsg, String> {
+    ) -> Result<CommandMsg, TransportError> {
         let command = CommandMsg {
             header: self.commands.next_header(),
             source_state_sequence: state.header.sequence,
@@ -466,7 +460,7 @@ impl Loop {
             steering_rates_rad_s: rates,
             brake_request,
         };
-        self.commands.send(&command).map_err(|e| e.to_string())?;
+        self.commands.send(&command)?;
         self.controller.commanded(cycle, rates);
         Ok(command)
     }
@@ -478,7 +472,7 @@ impl Loop {
         state: &StateMsg,
         decided: &DecidedCycle,
         model: ModelUsed,
-    ) -> Result<(), String> {
+    ) -> Result<(), TransportError> {
         let decision = &decided.command;
         let Some(fields) = self.audit.take() else {
             return Ok(());
@@ -518,10 +512,7 @@ impl Loop {
         if let Err(e) = cis_planner::audit::write_line(&mut self.audit_lines, &message) {
             tracing::warn!(cycle = state.cycle, %e, "cannot write the audit line");
         }
-        self.audits
-            .send(&message)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
+        self.audits.send(&message).map(|_| ())
     }
 }
 

@@ -246,11 +246,8 @@ fn run(args: &Args) -> Result<(), Failure> {
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(transport_failure)?;
     let audit_lines = std::io::BufWriter::new(file);
-    // Its error is text (cycle.rs); it is mostly a topic already published,
-    // which refuses the start asked for.
     let mut looper = cycle::Loop::new(&node, args, controller, deadline, (audit, audit_lines))
-        .map_err(anyhow::Error::msg)
-        .input()?;
+        .map_err(transport_failure)?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| anyhow!("waitset: {e:?}"))
@@ -303,11 +300,8 @@ fn run(args: &Args) -> Result<(), Failure> {
             .drain(|s| looper.on_state(s))
             .and_then(|_| tubes.drain(|t| looper.on_tube(t)))
             .runtime()?;
-        looper
-            .counters(states.counters(), tubes.counters())
-            .map_err(anyhow::Error::msg)
-            .runtime()?;
-        looper.try_plan().map_err(anyhow::Error::msg).runtime()?;
+        looper.counters(states.counters(), tubes.counters());
+        looper.try_plan().runtime()?;
     };
     tracing::info!(?outcome, cycles = looper.cycles(), "planner stops");
     Ok(())
