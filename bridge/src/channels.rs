@@ -204,6 +204,7 @@ mod tests {
                 published_ns: 0,
             })
             .unwrap_err();
-        assert!(error.contains("no-such-topic"), "{error}");
+        assert_eq!(error, ChannelError::NoChannel("no-such-topic".into()));
+        assert!(error.to_string().contains("no-such-topic"), "{error}");
     }
 }
