@@ -278,3 +278,31 @@ pub fn closed_loop(name: &str, perception: &[&str], planner: &[&str], sim: &[&st
         processes,
     }
 }
+
+/// The repository's root (this crate's parent).
+pub fn repo() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+/// The virtual environment's python (deploy/python/setup.sh, idempotent).
+pub fn python() -> PathBuf {
+    let output = Command::new("bash")
+        .arg(repo().join("deploy/python/setup.sh"))
+        .stderr(Stdio::inherit())
+        .output()
+        .expect("run deploy/python/setup.sh");
+    assert!(
+        output.status.success(),
+        "deploy/python/setup.sh failed: python3 with venv and pip, and the package \
+         registry, are needed"
+    );
+    PathBuf::from(String::from_utf8(output.stdout).expect("a path").trim())
+}
+
+/// A loopback TCP port free at the time of the call.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free loopback port")
+}

@@ -6,38 +6,11 @@
 //! scene messages those of the MCAP the same monitor records.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use cis_tests::Processes;
+use cis_tests::{free_port, python, repo, Processes};
 use serde_json::{json, Value};
-
-fn repo() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-}
-
-/// The virtual environment's python (deploy/python/setup.sh, idempotent).
-fn python() -> PathBuf {
-    let output = Command::new("bash")
-        .arg(repo().join("deploy/python/setup.sh"))
-        .stderr(Stdio::inherit())
-        .output()
-        .expect("run deploy/python/setup.sh");
-    assert!(
-        output.status.success(),
-        "deploy/python/setup.sh failed: python3 with venv and pip, and the package \
-         registry, are needed"
-    );
-    PathBuf::from(String::from_utf8(output.stdout).expect("a path").trim())
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free loopback port")
-}
 
 /// Waits until `path` holds `text`; fails at once if `child` exits first.
 fn wait_for(child: &mut std::process::Child, path: &std::path::Path, text: &str, what: &str) {
