@@ -106,6 +106,11 @@ mod tests {
             "bridge-acl.json5",
             "bridge-tls.json5",
             "monitor-tls.json5",
+            "router.json5",
+            "bridge-router.json5",
+            "monitor-router.json5",
+            "router-tls.json5",
+            "router-client-tls.json5",
         ] {
             let path = format!("{}/../deploy/zenoh/{file}", env!("CARGO_MANIFEST_DIR"));
             let content = std::fs::read_to_string(&path).expect("shipped config");

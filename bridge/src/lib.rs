@@ -18,6 +18,7 @@ pub mod live;
 pub mod outputs;
 pub mod record;
 pub mod schema;
+pub mod watch;
 
 use cis_cli::exit::Failure;
 use cis_core::wire::WIRE_VERSION;

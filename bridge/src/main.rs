@@ -36,6 +36,10 @@ struct Args {
     /// Listen on this Zenoh endpoint (overrides the config), e.g. tcp/10.0.0.1:7447.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
+    /// Connect to this Zenoh endpoint (overrides the config), e.g. a router's
+    /// tcp/10.0.0.5:7447 with deploy/zenoh/bridge-router.json5.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
     /// Also publish every message as JSON under cis/<id>/json/<topic>.
     #[arg(long)]
     json_mirror: bool,
@@ -191,7 +195,7 @@ fn lane<M: WireMessage + serde::Serialize + 'static>(
 
 fn run(args: &Args) -> Result<(), Failure> {
     check_vehicle_id(&args.vehicle_id)?;
-    let session = open_session(args.zenoh_config.as_deref(), &args.listen, &[])?;
+    let session = open_session(args.zenoh_config.as_deref(), &args.listen, &args.connect)?;
     let reverse_publisher = std::process::id() | 0x8000_0000;
     let _reverse = reverse::start(
         &session,

@@ -4,11 +4,15 @@ JSON mirror (`bridge --json-mirror`), with no Rust code.
 
     python3 deploy/python/monitor.py --connect tcp/<bridge-host>:7447 [--vehicle-id veh1]
         [--mode peer|client] [--config FILE.json5] [--cycles N] [--json] [--validate]
+        [--latest]
 
 Straight from a bridge: `--connect tcp/<bridge-host>:7447` (a peer, as the
 bridge is). Through a Zenoh router: `--mode client --connect
 tcp/<router-host>:7447`. An endpoint is needed: the bridge turns multicast
 scouting off, so the Python client's default discovery never finds it.
+
+`--latest` asks once for the latest message of every topic (through a
+router whose storage keeps them, deploy/zenoh/router.json5) and exits.
 
 Each cycle prints once its audit and plan are in (they travel on different
 keys, so either may come first). `--validate` fetches every topic's JSON
@@ -46,6 +50,9 @@ def parse_args(argv):
     parser.add_argument("--give-up-after", type=float, default=30.0, metavar="S",
                         help="exit 3 if nothing arrived within this long, s (default 30)")
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    parser.add_argument("--latest", action="store_true",
+                        help="print the latest message of every topic (one get, answered by a router's "
+                             "storage; --vehicle-id '*' for every vehicle) and exit")
     parser.add_argument("--validate", action="store_true",
                         help="check every message against its topic's JSON Schema from the bridge")
     return parser.parse_args(argv)
@@ -118,8 +125,28 @@ def print_cycle(args, audit, plan, state):
           f"cycle {audit['cycle_ns'] * 1e-6:7.2f} ms  {position}", flush=True)
 
 
+def latest(args, session):
+    """One `get` on the JSON mirror: a router's storage answers with the
+    latest sample of every key it holds. One JSON object per line."""
+    replies = 0
+    for reply in session.get(f"cis/{args.vehicle_id}/json/**", timeout=args.give_up_after):
+        if reply.ok is None:
+            continue
+        replies += 1
+        print(json.dumps({"key": str(reply.ok.key_expr),
+                          "message": json.loads(reply.ok.payload.to_string())}), flush=True)
+    session.close()
+    if replies == 0:
+        print(f"monitor.py: no reply to cis/{args.vehicle_id}/json/** "
+              "(is a router with a storage there?)", file=sys.stderr)
+        return 3
+    return 0
+
+
 def run(args):
     session = open_session(args)
+    if args.latest:
+        return latest(args, session)
     validators = fetch_validators(session, args.vehicle_id, args.give_up_after) if args.validate else {}
     if args.validate and not validators:
         print(f"monitor.py: no schema from cis/{args.vehicle_id}/schema/** "

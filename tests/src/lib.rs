@@ -2,6 +2,7 @@
 //! them in a namespace of their own (so tests can run in parallel), and
 //! collects what they wrote. No stand-ins: real iceoryx2, real IPOPT.
 
+pub mod certs;
 pub mod fault;
 pub mod netns;
 
@@ -77,6 +78,16 @@ impl Processes {
     /// Like [`Processes::command`], run inside network namespace `ns`.
     pub fn command_in(&self, hosts: &netns::NamespacePair, ns: &str, binary: &str) -> Command {
         let mut command = hosts.command_in(ns, &bin_dir().join(binary));
+        command
+            .env("CIS_IPC_NAMESPACE", &self.namespace)
+            .env("RUST_LOG", "warn")
+            .current_dir(&self.dir);
+        command
+    }
+
+    /// Like [`Processes::command`], run on host `host` of `lan`.
+    pub fn command_on(&self, lan: &netns::Lan, host: usize, binary: &str) -> Command {
+        let mut command = lan.command_in(host, &bin_dir().join(binary));
         command
             .env("CIS_IPC_NAMESPACE", &self.namespace)
             .env("RUST_LOG", "warn")
@@ -297,6 +308,26 @@ pub fn python() -> PathBuf {
          registry, are needed"
     );
     PathBuf::from(String::from_utf8(output.stdout).expect("a path").trim())
+}
+
+/// The directory of zenohd and its plugins (`deploy/zenohd.sh`, which
+/// builds them once at the workspace's zenoh version and is idempotent).
+pub fn zenohd_dir() -> PathBuf {
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let output = Command::new("bash")
+                .arg(repo().join("deploy/zenohd.sh"))
+                .stderr(Stdio::inherit())
+                .output()
+                .expect("run deploy/zenohd.sh");
+            assert!(
+                output.status.success(),
+                "deploy/zenohd.sh failed: it builds zenohd and its plugins with cargo"
+            );
+            PathBuf::from(String::from_utf8(output.stdout).expect("a path").trim())
+        })
+        .clone()
 }
 
 /// A loopback TCP port free at the time of the call.

@@ -121,3 +121,96 @@ impl Drop for NamespacePair {
         let _ = ip(&["netns", "del", &self.b]);
     }
 }
+
+/// Several hosts on one LAN: a network namespace each, joined by a Linux
+/// bridge in a namespace of its own (the switch). Removed when dropped.
+pub struct Lan {
+    switch: String,
+    hosts: Vec<(String, String)>,
+}
+
+impl Lan {
+    /// One host per name, at 10.`subnet`.x.1, .2, ... in the order given;
+    /// `tag` (a few characters) keeps parallel tests apart.
+    pub fn new(tag: &str, subnet: u8, names: &[&str]) -> Self {
+        Self::try_new(tag, subnet, names).unwrap_or_else(|e| {
+            panic!("cannot create the LAN's network namespaces (run as root with iproute2 installed): {e}")
+        })
+    }
+
+    fn try_new(tag: &str, subnet: u8, names: &[&str]) -> Result<Self, IpError> {
+        let id = std::process::id() % 10_000;
+        let mut lan = Self {
+            switch: format!("cis{tag}{id}sw"),
+            hosts: Vec::new(),
+        };
+        ip(&["netns", "add", &lan.switch])?;
+        ip(&["-n", &lan.switch, "link", "add", "br0", "type", "bridge"])?;
+        ip(&["-n", &lan.switch, "link", "set", "br0", "up"])?;
+        for (i, name) in names.iter().enumerate() {
+            let ns = format!("cis{tag}{id}{name}");
+            let address = format!("10.{subnet}.{}.{}", id % 250, i + 1);
+            let (host_end, switch_end) = (format!("v{tag}{id}h{i}"), format!("v{tag}{id}s{i}"));
+            ip(&["netns", "add", &ns])?;
+            lan.hosts.push((ns.clone(), address.clone()));
+            ip(&[
+                "link",
+                "add",
+                &host_end,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &switch_end,
+            ])?;
+            ip(&["link", "set", &host_end, "netns", &ns])?;
+            ip(&["link", "set", &switch_end, "netns", &lan.switch])?;
+            ip(&[
+                "-n",
+                &lan.switch,
+                "link",
+                "set",
+                &switch_end,
+                "master",
+                "br0",
+            ])?;
+            ip(&["-n", &lan.switch, "link", "set", &switch_end, "up"])?;
+            ip(&[
+                "-n",
+                &ns,
+                "addr",
+                "add",
+                &format!("{address}/24"),
+                "dev",
+                &host_end,
+            ])?;
+            ip(&["-n", &ns, "link", "set", &host_end, "up"])?;
+            ip(&["-n", &ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(lan)
+    }
+
+    /// The namespace and address of host `index` (the order given to `new`).
+    pub fn host(&self, index: usize) -> (&str, &str) {
+        let (ns, address) = &self.hosts[index];
+        (ns, address)
+    }
+
+    /// A command run inside the namespace of host `index`.
+    pub fn command_in(&self, index: usize, program: &std::path::Path) -> Command {
+        let mut command = Command::new("ip");
+        command
+            .args(["netns", "exec", self.host(index).0])
+            .arg(program);
+        command
+    }
+}
+
+impl Drop for Lan {
+    fn drop(&mut self) {
+        for (ns, _) in &self.hosts {
+            let _ = ip(&["netns", "del", ns]);
+        }
+        let _ = ip(&["netns", "del", &self.switch]);
+    }
+}

@@ -8,8 +8,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use cis_bridge::cycles::{Cycle, CyclePairing};
-use cis_bridge::{attachment, check_vehicle_id, ZenohError, TOPICS};
+use cis_bridge::cycles::Cycle;
+use cis_bridge::watch::{split_key, VehicleSelector, VehicleWatch};
+use cis_bridge::{attachment, ZenohError};
 use cis_cli::exit::Failure;
 use cis_core::wire::{self, AuditRecord, PlanMsg, StateMsg};
 use clap::Parser;
@@ -27,13 +28,16 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
     /// Vehicle id: the second chunk of the keys (`cis/<id>/...`), as given
-    /// to that vehicle's `bridge --vehicle-id`.
+    /// to that vehicle's `bridge --vehicle-id`. `*` follows every vehicle
+    /// (e.g. through a router): one line per vehicle and cycle, counts and
+    /// hops per vehicle.
     #[arg(long, default_value = "veh1")]
     vehicle_id: String,
     /// One JSON object per line instead of text.
     #[arg(long)]
     json: bool,
-    /// Stop after this many planning cycles (audit records).
+    /// Stop after this many planning cycles (audit records; with `*`, of
+    /// all vehicles together).
     #[arg(long)]
     cycles: Option<u64>,
     /// Print the raw samples of the JSON mirror (`cis/<id>/json/*`), one per
@@ -58,41 +62,6 @@ struct Args {
     #[arg(long, value_name = "S",
         value_parser = cis_core::duration::seconds)]
     idle_timeout: Option<f64>,
-}
-
-/// Sequence bookkeeping of one key: lost and reordered messages as the
-/// stack's one definition counts them (`SequenceGate`, per publisher).
-#[derive(Default)]
-struct KeyStats {
-    received: u64,
-    rejected: u64,
-    gate: wire::SequenceGate,
-    hops_us: Vec<f64>,
-}
-
-impl KeyStats {
-    fn record(&mut self, header: &wire::Header, now_ns: u64) {
-        self.received += 1;
-        self.hops_us
-            .push(now_ns.saturating_sub(header.stamp_ns) as f64 * 1e-3);
-        // Counted only: a late sample is still shown.
-        self.gate.accept(header);
-    }
-
-    /// Messages skipped by the sequence numbers.
-    fn lost(&self) -> u64 {
-        self.gate.gaps
-    }
-
-    /// Messages that came after a later one of their publisher.
-    fn reordered(&self) -> u64 {
-        self.gate.dropped
-    }
-
-    /// The stack's one percentile definition (nearest rank), as `cis audit`.
-    fn percentile(&self, q: f64) -> Option<f64> {
-        cis_core::stats::nearest_rank(&cis_core::stats::sorted(self.hops_us.clone()), q)
-    }
 }
 
 /// Why the monitor stopped early; each has its exit code.
@@ -133,8 +102,17 @@ fn main() -> ExitCode {
     }
 }
 
+/// Refused: a recording or live view draws one vehicle's scene.
+#[derive(Debug, thiserror::Error)]
+#[error("--vehicle-id '*' follows a fleet; --record and --foxglove-ws draw one vehicle: name it")]
+struct OneVehicleOnly;
+
 fn run(args: &Args) -> Result<(), MonitorError> {
-    check_vehicle_id(&args.vehicle_id)?;
+    let selector = VehicleSelector::parse(&args.vehicle_id)?;
+    let fleet = selector == VehicleSelector::Fleet;
+    if fleet && (args.record.is_some() || args.foxglove_ws.is_some()) {
+        return Err(Failure::input(OneVehicleOnly).into());
+    }
     // First: a bad address fails before the session or any file is opened.
     let live = args
         .foxglove_ws
@@ -145,28 +123,25 @@ fn run(args: &Args) -> Result<(), MonitorError> {
     }
     let session = cis_bridge::open_session(args.zenoh_config.as_deref(), &[], &args.connect)?;
     if args.raw_json_mirror {
-        return Ok(raw_json_mirror(args, session)?);
+        return Ok(raw_json_mirror(args, &selector, session)?);
     }
     // The postcard keys only (not the JSON mirror). Each sample is stamped
     // in Zenoh's delivery callback, so the hop latency ends where Zenoh hands
     // the sample over, not after this loop's own wake-up.
     let (arrivals, received) = std::sync::mpsc::channel::<(zenoh::sample::Sample, u64)>();
     let _subscriber = session
-        .declare_subscriber(format!("cis/{}/*", args.vehicle_id))
+        .declare_subscriber(format!("cis/{}/*", selector.key_chunk()))
         .callback(move |sample| {
             // The loop may have ended (a --cycles limit): nothing to deliver to.
             let _ = arrivals.send((sample, cis_transport::monotonic_ns()));
         })
         .wait()
         .map_err(|e| ZenohError::new("subscribe", e))?;
-    let mut stats: BTreeMap<String, KeyStats> = TOPICS
-        .iter()
-        .map(|t| (t.to_string(), KeyStats::default()))
-        .collect();
-    let mut latest_state: Option<StateMsg> = None;
-    // The audit's context: the latest state then, and the audit's hop.
-    let mut pairing = CyclePairing::<AuditRecord, (Option<StateMsg>, u64)>::default();
-    let mut cycles = 0u64;
+    // One vehicle's topics are listed even when nothing of it came.
+    let mut vehicles: BTreeMap<String, VehicleWatch> = match &selector {
+        VehicleSelector::One(id) => [(id.clone(), VehicleWatch::default())].into(),
+        VehicleSelector::Fleet => BTreeMap::new(),
+    };
     let mut last_sample = None::<Instant>;
     let started = Instant::now();
     let recorder = args
@@ -175,7 +150,9 @@ fn run(args: &Args) -> Result<(), MonitorError> {
         .map(|p| cis_bridge::record::Recorder::create(p, &args.vehicle_id))
         .transpose()?;
     let mut outputs = cis_bridge::outputs::Outputs::new(recorder, live);
+    let printer = Printer { args, fleet };
     loop {
+        let cycles: u64 = vehicles.values().map(|v| v.cycles).sum();
         if args.cycles.is_some_and(|n| cycles >= n) {
             break;
         }
@@ -199,76 +176,28 @@ fn run(args: &Args) -> Result<(), MonitorError> {
             }
         };
         last_sample = Some(Instant::now());
-        let topic = sample
-            .key_expr()
-            .as_str()
-            .rsplit('/')
-            .next()
-            .unwrap_or_default()
-            .to_owned();
-        let Some(entry) = stats.get_mut(&topic) else {
+        let Some((vehicle, topic)) = split_key(sample.key_expr().as_str()) else {
             continue;
         };
-        let header = sample
-            .attachment()
-            .and_then(|a| attachment::decode(&a.to_bytes()));
-        let bytes = sample.payload().to_bytes();
-        let Some(header) = header else {
-            entry.rejected += 1;
+        if !cis_bridge::TOPICS.contains(&topic) {
             continue;
-        };
-        entry.record(&header, now_ns);
-        let mut to_record: Option<serde_json::Value> = None;
-        // Tubes and plans are also drawn in the recording's scene.
-        let (mut tube_to_record, mut plan_to_record) = (None, None);
-        let decoded = match topic.as_str() {
-            "state" => wire::decode::<StateMsg>(&bytes).map(|m| latest_state = Some(m)),
-            "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
-                if let Some(cycle) = pairing.plan(m.cycle, m.peak_slip_deg) {
-                    cycles += 1;
-                    print_cycle(args, &cycle);
-                }
-                plan_to_record = Some(m);
-            }),
-            "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
-                to_record = serde_json::to_value(&audit).ok();
-                let context = (latest_state, now_ns.saturating_sub(header.stamp_ns));
-                for cycle in pairing.audit(audit.cycle, audit, context) {
-                    cycles += 1;
-                    print_cycle(args, &cycle);
-                }
-            }),
-            "tube" => wire::decode::<wire::TubeMsg>(&bytes).map(|m| tube_to_record = Some(m)),
-            _ => wire::decode::<wire::CommandMsg>(&bytes)
-                .map(|m| to_record = serde_json::to_value(m).ok()),
-        };
-        if outputs.any() && decoded.is_ok() {
-            match (topic.as_str(), &latest_state, to_record) {
-                ("state", Some(state), _) => outputs.record_state(state, now_ns)?,
-                ("tube", _, _) => {
-                    if let Some(tube) = &tube_to_record {
-                        outputs.record_tube(tube, now_ns)?
-                    }
-                }
-                ("plan", _, _) => {
-                    if let Some(plan) = &plan_to_record {
-                        outputs.record_plan(plan, now_ns)?
-                    }
-                }
-                (_, _, Some(value)) => outputs.record(&topic, &value, header.stamp_ns, now_ns)?,
-                _ => {}
-            }
         }
-        if let Err(error) = decoded {
-            entry.rejected += 1;
-            tracing::warn!(%topic, %error, "undecodable sample");
+        let watch = vehicles.entry(vehicle.to_owned()).or_default();
+        let arrival = Arrival {
+            vehicle,
+            topic,
+            sample: &sample,
+            now_ns,
+        };
+        handle(&printer, arrival, watch, &mut outputs)?;
+    }
+    for (vehicle, watch) in &mut vehicles {
+        if let Some(cycle) = watch.pairing.finish() {
+            watch.cycles += 1;
+            printer.cycle(vehicle, &cycle);
         }
     }
-    if let Some(cycle) = pairing.finish() {
-        cycles += 1;
-        print_cycle(args, &cycle);
-    }
-    print_summary(args, &stats, cycles);
+    printer.summary(&vehicles);
     outputs.finish()?;
     session
         .close()
@@ -276,10 +205,97 @@ fn run(args: &Args) -> Result<(), MonitorError> {
         .map_err(|e| ZenohError::new("zenoh close", e).into())
 }
 
+/// One sample of `cis/<vehicle>/<topic>` as delivered, stamped on arrival.
+struct Arrival<'a> {
+    vehicle: &'a str,
+    topic: &'a str,
+    sample: &'a zenoh::sample::Sample,
+    now_ns: u64,
+}
+
+/// Counts, decodes, prints and records one sample of one vehicle.
+fn handle(
+    printer: &Printer,
+    arrival: Arrival,
+    watch: &mut VehicleWatch,
+    outputs: &mut cis_bridge::outputs::Outputs,
+) -> Result<(), MonitorError> {
+    let Arrival {
+        vehicle,
+        topic,
+        sample,
+        now_ns,
+    } = arrival;
+    let Some(entry) = watch.keys.get_mut(topic) else {
+        return Ok(());
+    };
+    let header = sample
+        .attachment()
+        .and_then(|a| attachment::decode(&a.to_bytes()));
+    let bytes = sample.payload().to_bytes();
+    let Some(header) = header else {
+        entry.rejected += 1;
+        return Ok(());
+    };
+    entry.record(&header, now_ns);
+    let mut to_record: Option<serde_json::Value> = None;
+    // Tubes and plans are also drawn in the recording's scene.
+    let (mut tube_to_record, mut plan_to_record) = (None, None);
+    let decoded = match topic {
+        "state" => wire::decode::<StateMsg>(&bytes).map(|m| watch.latest_state = Some(m)),
+        "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
+            if let Some(cycle) = watch.pairing.plan(m.cycle, m.peak_slip_deg) {
+                watch.cycles += 1;
+                printer.cycle(vehicle, &cycle);
+            }
+            plan_to_record = Some(m);
+        }),
+        "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
+            to_record = serde_json::to_value(&audit).ok();
+            let context = (watch.latest_state, now_ns.saturating_sub(header.stamp_ns));
+            for cycle in watch.pairing.audit(audit.cycle, audit, context) {
+                watch.cycles += 1;
+                printer.cycle(vehicle, &cycle);
+            }
+        }),
+        "tube" => wire::decode::<wire::TubeMsg>(&bytes).map(|m| tube_to_record = Some(m)),
+        _ => wire::decode::<wire::CommandMsg>(&bytes)
+            .map(|m| to_record = serde_json::to_value(m).ok()),
+    };
+    if outputs.any() && decoded.is_ok() {
+        match (topic, &watch.latest_state, to_record) {
+            ("state", Some(state), _) => outputs.record_state(state, now_ns)?,
+            ("tube", _, _) => {
+                if let Some(tube) = &tube_to_record {
+                    outputs.record_tube(tube, now_ns)?
+                }
+            }
+            ("plan", _, _) => {
+                if let Some(plan) = &plan_to_record {
+                    outputs.record_plan(plan, now_ns)?
+                }
+            }
+            (_, _, Some(value)) => outputs.record(topic, &value, header.stamp_ns, now_ns)?,
+            _ => {}
+        }
+    }
+    if let Err(error) = decoded {
+        if let Some(entry) = watch.keys.get_mut(topic) {
+            entry.rejected += 1;
+        }
+        tracing::warn!(%vehicle, %topic, %error, "undecodable sample");
+    }
+    Ok(())
+}
+
 /// Prints the JSON mirror's samples as they are: no decoding of ours.
-fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), ZenohError> {
+fn raw_json_mirror(
+    args: &Args,
+    selector: &VehicleSelector,
+    session: zenoh::Session,
+) -> Result<(), ZenohError> {
     let subscriber = session
-        .declare_subscriber(format!("cis/{}/json/*", args.vehicle_id))
+        .declare_subscriber(format!("cis/{}/json/*", selector.key_chunk()))
         .wait()
         .map_err(|e| ZenohError::new("subscribe", e))?;
     let mut count = 0u64;
@@ -313,34 +329,49 @@ fn raw_json_mirror(args: &Args, session: zenoh::Session) -> Result<(), ZenohErro
         .map_err(|e| ZenohError::new("zenoh close", e))
 }
 
-fn print_cycle(args: &Args, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>) {
-    let audit = &cycle.audit;
-    let (state, hop_ns) = (cycle.context.0.as_ref(), cycle.context.1);
-    let planned_peak = cycle.planned_peak_slip_deg;
-    if args.json {
-        let line = json!({
-            "cycle": audit.cycle,
-            "kind": audit.kind,
-            "solve_status": audit.solve_status,
-            "iterations": audit.iterations,
-            "planned_peak_slip_deg": planned_peak,
-            "cycle_ms": audit.cycle_ns as f64 * 1e-6,
-            "cycle_ns": audit.cycle_ns,
-            "deadline_met": audit.deadline_met,
-            "audit_sequence": audit.header.sequence,
-            "audit_hop_us": hop_ns as f64 * 1e-3,
-            "state": state.map(|s| s.state.to_vec()),
-        });
-        println!("{line}");
-    } else {
+/// Prints cycles and the summary as text or JSON lines; with a fleet,
+/// each line names its vehicle.
+struct Printer<'a> {
+    args: &'a Args,
+    fleet: bool,
+}
+
+impl Printer<'_> {
+    fn cycle(&self, vehicle: &str, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>) {
+        let audit = &cycle.audit;
+        let (state, hop_ns) = (cycle.context.0.as_ref(), cycle.context.1);
+        let planned_peak = cycle.planned_peak_slip_deg;
+        if self.args.json {
+            let line = json!({
+                "vehicle": vehicle,
+                "cycle": audit.cycle,
+                "kind": audit.kind,
+                "solve_status": audit.solve_status,
+                "iterations": audit.iterations,
+                "planned_peak_slip_deg": planned_peak,
+                "cycle_ms": audit.cycle_ns as f64 * 1e-6,
+                "cycle_ns": audit.cycle_ns,
+                "deadline_met": audit.deadline_met,
+                "audit_sequence": audit.header.sequence,
+                "audit_hop_us": hop_ns as f64 * 1e-3,
+                "state": state.map(|s| s.state.to_vec()),
+            });
+            println!("{line}");
+            return;
+        }
         let position = state
             .map(|s| format!("x {:7.2} y {:6.2}", s.state[0], s.state[1]))
             .unwrap_or_default();
         let peak = planned_peak
             .map(|p| format!("{p:.3} deg"))
             .unwrap_or_else(|| "-".into());
+        let who = if self.fleet {
+            format!("{vehicle:<8} ")
+        } else {
+            String::new()
+        };
         println!(
-            "cycle {:3} {:<9} {:<22} it {:3}  peak {:>10}  cycle {:7.2} ms  {}  hop {:6.0} us",
+            "{who}cycle {:3} {:<9} {:<22} it {:3}  peak {:>10}  cycle {:7.2} ms  {}  hop {:6.0} us",
             audit.cycle,
             format!("{:?}", audit.kind).to_lowercase(),
             audit.solve_status,
@@ -351,65 +382,61 @@ fn print_cycle(args: &Args, cycle: &Cycle<AuditRecord, (Option<StateMsg>, u64)>)
             hop_ns as f64 * 1e-3
         );
     }
-}
 
-fn print_summary(args: &Args, stats: &BTreeMap<String, KeyStats>, cycles: u64) {
-    if args.json {
-        let keys: serde_json::Map<String, serde_json::Value> = stats
-            .iter()
-            .map(|(k, s)| {
-                (k.clone(), json!({ "received": s.received, "lost": s.lost(), "reordered": s.reordered(), "rejected": s.rejected, "hop_us_p50": s.percentile(0.5), "hop_us_p99": s.percentile(0.99) }))
-            })
-            .collect();
-        println!(
-            "{}",
-            json!({ "summary": { "cycles": cycles, "keys": keys } })
-        );
-    } else {
-        println!("cis-monitor: {cycles} planning cycles");
-        for (key, s) in stats {
-            let hop = match (s.percentile(0.5), s.percentile(0.99)) {
-                (Some(p50), Some(p99)) => format!("hop p50 {p50:.0} us p99 {p99:.0} us"),
-                _ => "no samples".into(),
+    /// One vehicle: `{cycles, keys}` as before. A fleet: also per vehicle.
+    fn summary(&self, vehicles: &BTreeMap<String, VehicleWatch>) {
+        let cycles: u64 = vehicles.values().map(|v| v.cycles).sum();
+        if self.args.json {
+            let keys_of = |watch: &VehicleWatch| -> serde_json::Map<String, serde_json::Value> {
+                watch
+                    .keys
+                    .iter()
+                    .map(|(k, s)| (k.clone(), s.summary_json()))
+                    .collect()
             };
+            let summary = if self.fleet {
+                let per_vehicle: serde_json::Map<String, serde_json::Value> = vehicles
+                    .iter()
+                    .map(|(id, w)| {
+                        (
+                            id.clone(),
+                            json!({ "cycles": w.cycles, "keys": keys_of(w) }),
+                        )
+                    })
+                    .collect();
+                json!({ "summary": { "cycles": cycles, "vehicles": per_vehicle } })
+            } else {
+                let keys = vehicles.values().next().map(keys_of).unwrap_or_default();
+                json!({ "summary": { "cycles": cycles, "keys": keys } })
+            };
+            println!("{summary}");
+            return;
+        }
+        if self.fleet {
             println!(
-                "  {key:<8} received {:5}  lost {:3}  reordered {:3}  rejected {:3}  {hop}",
-                s.received,
-                s.lost(),
-                s.reordered(),
-                s.rejected
+                "cis-monitor: {cycles} planning cycles of {} vehicles",
+                vehicles.len()
             );
+        } else {
+            println!("cis-monitor: {cycles} planning cycles");
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn header(publisher_id: u32, sequence: u64) -> wire::Header {
-        wire::Header {
-            version: wire::WIRE_VERSION,
-            sequence,
-            publisher_id,
-            stamp_ns: 0,
+        for (vehicle, watch) in vehicles {
+            if self.fleet {
+                println!("  {vehicle}: {} planning cycles", watch.cycles);
+            }
+            for (key, s) in &watch.keys {
+                let hop = match (s.hop_percentile_us(0.5), s.hop_percentile_us(0.99)) {
+                    (Some(p50), Some(p99)) => format!("hop p50 {p50:.0} us p99 {p99:.0} us"),
+                    _ => "no samples".into(),
+                };
+                println!(
+                    "  {key:<8} received {:5}  lost {:3}  reordered {:3}  rejected {:3}  {hop}",
+                    s.received,
+                    s.lost(),
+                    s.reordered(),
+                    s.rejected
+                );
+            }
         }
-    }
-
-    #[test]
-    fn lost_and_reordered_are_counted_per_publisher() {
-        let mut stats = KeyStats::default();
-        // Two publishers interleaved (a restarted planner's old and new
-        // streams): each is followed on its own.
-        for (id, sequence) in [(1, 1), (2, 1), (1, 2), (2, 2)] {
-            stats.record(&header(id, sequence), 0);
-        }
-        assert_eq!((stats.lost(), stats.reordered()), (0, 0));
-        // Publisher 1 skips 3 while 2 goes on; then 1's 3 arrives late.
-        for (id, sequence) in [(1, 4), (2, 3), (1, 3)] {
-            stats.record(&header(id, sequence), 0);
-        }
-        assert_eq!((stats.lost(), stats.reordered()), (1, 1));
-        assert_eq!(stats.received, 7);
     }
 }
