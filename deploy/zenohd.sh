@@ -4,12 +4,15 @@
 # directory; prints that directory (bin/zenohd, lib/libzenoh_plugin_*.so).
 # Idempotent: a complete build is reused.
 #
-#   bash deploy/zenohd.sh            # -> ~/.cache/cis/zenohd-<version>-<rustc>
+#   bash deploy/zenohd.sh            # -> ~/.cache/cis/zenohd-<version>-rustc-<version>
 #   CIS_ZENOHD_DIR=/opt/zenohd bash deploy/zenohd.sh
 #
-# zenohd refuses a plugin built from another zenoh version or toolchain, so
-# each plugin is built from its own published source as the root package
-# (with its own Cargo.lock), not as a dependency of ours.
+# zenohd refuses a plugin whose zenoh differs from its own (version,
+# toolchain, enabled features). So the three are built from their own
+# published sources, side by side in one throw-away workspace (as
+# upstream builds them): one resolution, zenoh compiled once with one
+# feature set. zenohd's published Cargo.lock pins what it pins; the
+# plugins' extra dependencies resolve beside it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,12 +20,13 @@ version=$(awk '/^name = "zenoh"$/ { getline; gsub(/"/, "", $3); print $3; exit }
 [ -n "$version" ] || { echo "deploy/zenohd.sh: no zenoh package in Cargo.lock" >&2; exit 1; }
 rustc_version=$(rustc --version | awk '{ print $2 }')
 dir=${CIS_ZENOHD_DIR:-$HOME/.cache/cis/zenohd-$version-rustc-$rustc_version}
-plugins=(zenoh-plugin-rest zenoh-plugin-storage-manager)
+crates=(zenohd zenoh-plugin-rest zenoh-plugin-storage-manager)
+plugins=(zenoh_plugin_rest zenoh_plugin_storage_manager)
 
 complete() {
     [ -x "$dir/bin/zenohd" ] || return 1
     for plugin in "${plugins[@]}"; do
-        [ -f "$dir/lib/lib${plugin//-/_}.so" ] || return 1
+        [ -f "$dir/lib/lib$plugin.so" ] || return 1
     done
 }
 
@@ -31,33 +35,34 @@ if complete; then
     exit 0
 fi
 
-mkdir -p "$dir/lib" "$dir/src"
-target="$dir/target"
-echo "deploy/zenohd.sh: building zenohd $version and its plugins in $dir (several minutes)" >&2
-cargo install zenohd --version "=$version" --locked --root "$dir" --target-dir "$target" --quiet >&2
+echo "deploy/zenohd.sh: building zenohd $version and its plugins into $dir (several minutes)" >&2
+build="$dir/build"
+rm -rf "$build"
+mkdir -p "$build/fetch/src" "$dir/bin" "$dir/lib"
 
-# The plugins' sources, as published: fetched through cargo, unpacked here.
-fetch="$dir/fetch"
-mkdir -p "$fetch/src"
-touch "$fetch/src/lib.rs"
+# The published sources, fetched through cargo.
+touch "$build/fetch/src/lib.rs"
 {
-    echo '[package]'
-    echo 'name = "cis-zenohd-fetch"'
-    echo 'version = "0.0.0"'
-    echo 'edition = "2021"'
-    echo '[dependencies]'
-    for plugin in "${plugins[@]}"; do echo "$plugin = \"=$version\""; done
-} > "$fetch/Cargo.toml"
-cargo fetch --quiet --manifest-path "$fetch/Cargo.toml" >&2
+    printf '[package]\nname = "cis-zenohd-fetch"\nversion = "0.0.0"\nedition = "2021"\n[dependencies]\n'
+    for crate in "${crates[@]}"; do echo "$crate = \"=$version\""; done
+} > "$build/fetch/Cargo.toml"
+cargo fetch --quiet --manifest-path "$build/fetch/Cargo.toml" >&2
+members=()
+for crate in "${crates[@]}"; do
+    archive=$(ls "${CARGO_HOME:-$HOME/.cargo}"/registry/cache/*/"$crate-$version.crate" | head -n 1)
+    tar -xzf "$archive" -C "$build"
+    members+=("\"$crate-$version\"")
+done
+(IFS=,; printf '[workspace]\nresolver = "2"\nmembers = [%s]\n' "${members[*]}") > "$build/Cargo.toml"
+cp "$build/zenohd-$version/Cargo.lock" "$build/Cargo.lock"
+
+cargo build --release --workspace --quiet --manifest-path "$build/Cargo.toml" \
+    --target-dir "$build/target" >&2
+cp "$build/target/release/zenohd" "$dir/bin/"
 for plugin in "${plugins[@]}"; do
-    crate=$(ls "${CARGO_HOME:-$HOME/.cargo}"/registry/cache/*/"$plugin-$version.crate" | head -n 1)
-    tar -xzf "$crate" -C "$dir/src"
-    # Shares the router's target directory: the common dependencies build once.
-    cargo build --release --lib --locked --quiet \
-        --manifest-path "$dir/src/$plugin-$version/Cargo.toml" --target-dir "$target" >&2
-    cp "$target/release/lib${plugin//-/_}.so" "$dir/lib/"
+    cp "$build/target/release/lib$plugin.so" "$dir/lib/"
 done
 # The build tree is large and not needed to run.
-rm -rf "$target" "$fetch"
+rm -rf "$build"
 complete || { echo "deploy/zenohd.sh: the build did not produce every file in $dir" >&2; exit 1; }
 echo "$dir"
