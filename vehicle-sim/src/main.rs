@@ -3,6 +3,7 @@
 //! `cis/command`. Real-time pacing by default; `--lockstep` waits for each
 //! 100 ms cycle's command, so runs are deterministic whatever the load.
 
+mod judged;
 mod remote;
 mod report;
 
@@ -15,8 +16,8 @@ use cis_core::plant::Plant;
 use cis_core::road::Turn;
 use cis_core::sensor::{Sensor, PUBLICATION_PERIOD_S};
 use cis_core::steady::steady_cornering;
-use cis_core::wire::{CommandKind, CommandMsg, StateMsg, TubeMsg};
-use cis_core::{DrivableTube, VehicleParams};
+use cis_core::wire::{AuditRecord, CommandKind, CommandMsg, StateMsg, TubeMsg};
+use cis_core::VehicleParams;
 use cis_transport::{monotonic_ns, services, Receiver, Sender, TransportError};
 use clap::Parser;
 use iceoryx2::prelude::*;
@@ -389,6 +390,10 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
         Receiver::new(&node, services::COMMAND).map_err(transport_failure)?;
     let tubes: Receiver<TubeMsg> =
         Receiver::new(&node, services::TUBE).map_err(transport_failure)?;
+    // The planner's audit says which lane each cycle decided: the run is
+    // judged against that lane's tube.
+    let audits: Receiver<AuditRecord> =
+        Receiver::new(&node, services::AUDIT).map_err(transport_failure)?;
     let remote_commands: Receiver<CommandMsg> =
         Receiver::new(&node, services::REMOTE_COMMAND).map_err(transport_failure)?;
     let remote = RemoteLane::new(&node, publisher_id).map_err(transport_failure)?;
@@ -420,7 +425,7 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
         wait_started: std::time::Instant::now(),
         wait_reported: false,
     };
-    let mut judged_tube: Option<DrivableTube> = None;
+    let mut lanes = judged::JudgedLanes::default();
 
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
@@ -437,6 +442,10 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
         .runtime()?;
     let tube_guard = waitset
         .attach_notification(tubes.listener())
+        .map_err(attach_failed)
+        .runtime()?;
+    let audit_guard = waitset
+        .attach_notification(audits.listener())
         .map_err(attach_failed)
         .runtime()?;
     let tick = if args.lockstep && !args.paced {
@@ -467,11 +476,10 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
     let result = waitset.wait_and_process(|id| {
         let mut step_result = || -> Result<bool, TransportError> {
             if id.has_event_from(&tube_guard) {
-                tubes.drain(|t| {
-                    if t.obstacle_present || judged_tube.is_none() {
-                        judged_tube = Some(t.tube);
-                    }
-                })?;
+                tubes.drain(|t| lanes.on_tube(t))?;
+            }
+            if id.has_event_from(&audit_guard) {
+                audits.drain(|a| lanes.on_audit(&a))?;
             }
             let mut received = Vec::new();
             if id.has_event_from(&command_guard) {
@@ -520,6 +528,11 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
     if sim.step < pace.run_steps {
         tracing::warn!(?outcome, "stopped before the end of the run");
     }
+    // The last cycle's tube and audit may have come after the last step.
+    audits
+        .drain(|a| lanes.on_audit(&a))
+        .and_then(|()| tubes.drain(|t| lanes.on_tube(t)))
+        .map_err(Failure::runtime)?;
     if sim.late_commands > 0 {
         sim.kinds.insert("late_dropped", sim.late_commands);
     }
@@ -530,7 +543,7 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
     let verdict = report::finish(
         &args.out,
         &sim.samples,
-        judged_tube.as_ref(),
+        &lanes.stretches(),
         &report::Setup {
             plant: &settings,
             sensor: &sensor_settings,
@@ -544,8 +557,11 @@ fn run(args: &Args) -> Result<ExitCode, Failure> {
             stale_command_s: sim.stale_ticks as f64 * STATE_PERIOD_S,
             rejected_messages: commands.counters().rejected
                 + tubes.counters().rejected
+                + audits.counters().rejected
                 + remote_commands.counters().rejected,
-            dropped_sequences: commands.counters().out_of_order + tubes.counters().out_of_order,
+            dropped_sequences: commands.counters().out_of_order
+                + tubes.counters().out_of_order
+                + audits.counters().out_of_order,
             tubes: tubes.counters(),
         },
     )

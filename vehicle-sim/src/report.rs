@@ -8,11 +8,13 @@ use cis_core::model::slip_angles_rad;
 use cis_core::plant::{PlantCounters, PlantSettings};
 use cis_core::sensor::SensorSettings;
 use cis_core::verify::{check_trajectory, VerifierSetup};
+use cis_core::wire::CandidateSide;
 use cis_core::{DrivableTube, Horizon, VerifierTolerances};
 use serde_json::json;
 
 use cis_transport::receiver::ReceiveCounters;
 
+use crate::judged::{Basis, Stretch};
 use crate::remote::SourceCounts;
 use crate::Sample;
 
@@ -123,7 +125,7 @@ fn replace_file(path: &Path, contents: &[u8]) -> Result<(), WriteError> {
 pub fn finish(
     out: &Path,
     samples: &[Sample],
-    tube: Option<&DrivableTube>,
+    stretches: &[Stretch],
     setup: &Setup<'_>,
     counts: &RunCounts,
 ) -> Result<bool, WriteError> {
@@ -145,38 +147,22 @@ pub fn finish(
         .iter()
         .map(|s| TrajectoryRow::new(s.t_s, &s.state, slip_angles_rad(&model, &s.state)))
         .collect();
-    let trajectory: Vec<_> = samples.iter().map(|s| s.state).collect();
-    let valid_tube = tube.filter(
-        |t| match t.validate(cis_core::tube::DEFAULT_MAX_QUADRANGLES) {
-            Ok(()) => true,
-            Err(e) => {
-                tracing::error!("cannot judge the run: the received tube is invalid: {e}");
-                false
-            }
-        },
-    );
-    let (inside, peak, worst) = match valid_tube {
-        Some(tube) => {
-            let setup = VerifierSetup {
-                params: &model,
-                limits: &settings.limits,
-                horizon: &Horizon::default(),
-                tube,
-                four_wheel: settings.four_wheel,
-                tolerances: &VerifierTolerances::default(),
-            };
-            let verdict = check_trajectory(&setup, &trajectory);
-            let worst = verdict.largest_violation().map(|v| v.to_string());
-            (Some(verdict.feasible), verdict.peak_slip_deg, worst)
-        }
-        None => {
-            let peak = rows
-                .iter()
-                .flat_map(|r| [r.alpha_f_deg.abs(), r.alpha_r_deg.abs()])
-                .fold(0.0, f64::max);
-            (None, peak, Some(no_tube_reason(tube.is_some(), tubes)))
-        }
+    let judged = judge(samples, stretches, &model, settings);
+    let (inside, peak, worst) = if judged.is_empty() {
+        let peak = rows
+            .iter()
+            .flat_map(|r| [r.alpha_f_deg.abs(), r.alpha_r_deg.abs()])
+            .fold(0.0, f64::max);
+        let reason = no_tube_reason(!stretches.is_empty(), tubes);
+        (None, peak, Some(reason))
+    } else {
+        let inside = judged.iter().all(|j| j.inside);
+        let peak = judged.iter().map(|j| j.peak_slip_deg).fold(0.0, f64::max);
+        let worst = judged.iter().find_map(|j| j.worst.clone());
+        (Some(inside), peak, worst)
     };
+    let final_tube = judged.last().map(|j| j.tube);
+    let final_lane = judged.last().map(|j| side_name(j.side));
     let report = json!({
         "dt_s": 0.01,
         "columns": TrajectoryRow::COLUMNS,
@@ -198,7 +184,9 @@ pub fn finish(
         "plant_file": setup.plant_file.map(|p| p.display().to_string()),
         "plant": settings,
         "sensor": setup.sensor,
-        "tube": tube.map(|t| json!({ "left": t.left, "right": t.right })),
+        "judged_lane": final_lane,
+        "judged_stretches": judged.iter().map(JudgedStretch::json).collect::<Vec<_>>(),
+        "tube": final_tube.map(|t| json!({ "left": t.left, "right": t.right })),
     });
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| WriteError::Dir {
@@ -223,6 +211,9 @@ pub fn finish(
         None => format!("not judged: {}", worst.clone().unwrap_or_default()),
     };
     println!("vehicle-sim: {} samples, {verdict_text}", samples.len());
+    if !judged.is_empty() {
+        println!("vehicle-sim: judged against {}", judged_text(&judged));
+    }
     println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; sources: local {} applied, remote {} applied, {} refused; fallback brake requests {brake_requests}; clamped {}; steering held on stale commands {stale_command_s:.2} s", sources.local_applied, sources.remote_applied, sources.remote_refused, counters.clamped_rates);
     println!(
         "vehicle-sim: wrote {} and {}",
@@ -231,6 +222,128 @@ pub fn finish(
     );
     Ok(inside == Some(true))
 }
+
+/// One stretch of the run judged against its lane's tube.
+struct JudgedStretch<'a> {
+    side: Option<CandidateSide>,
+    basis: Basis,
+    from_s: f64,
+    to_s: f64,
+    tube: &'a DrivableTube,
+    inside: bool,
+    peak_slip_deg: f64,
+    /// The largest violation, its point counted from the run's start.
+    worst: Option<String>,
+}
+
+impl JudgedStretch<'_> {
+    fn json(&self) -> serde_json::Value {
+        json!({
+            "lane": side_name(self.side),
+            "basis": self.basis.name(),
+            "from_s": self.from_s,
+            "to_s": self.to_s,
+            "inside_tube": self.inside,
+            "peak_slip_deg": self.peak_slip_deg,
+            "largest_violation": self.worst,
+        })
+    }
+}
+
+fn side_name(side: Option<CandidateSide>) -> &'static str {
+    side.map_or("plain_road", CandidateSide::name)
+}
+
+/// Each stretch's samples checked by the planner's verifier against its
+/// tube; a stretch whose tube is invalid is left out (logged).
+fn judge<'a>(
+    samples: &[Sample],
+    stretches: &'a [Stretch],
+    model: &cis_core::VehicleParams,
+    settings: &PlantSettings,
+) -> Vec<JudgedStretch<'a>> {
+    let start_of = |cycle: u64| {
+        samples
+            .iter()
+            .position(|s| s.t_s + 1e-9 >= cycle as f64 * CYCLE_S)
+            .unwrap_or(samples.len())
+    };
+    let mut judged = Vec::new();
+    for (i, stretch) in stretches.iter().enumerate() {
+        let from = if i == 0 {
+            0
+        } else {
+            start_of(stretch.from_cycle)
+        };
+        let to = stretches
+            .get(i + 1)
+            .map_or(samples.len(), |next| start_of(next.from_cycle));
+        if i > 0 && to <= from {
+            // A switch planned for after the run's last sample.
+            continue;
+        }
+        if let Err(e) = stretch
+            .tube
+            .validate(cis_core::tube::DEFAULT_MAX_QUADRANGLES)
+        {
+            tracing::error!(
+                lane = side_name(stretch.side),
+                "cannot judge the run: the received tube is invalid: {e}"
+            );
+            continue;
+        }
+        let trajectory: Vec<_> = samples[from..to].iter().map(|s| s.state).collect();
+        let setup = VerifierSetup {
+            params: model,
+            limits: &settings.limits,
+            horizon: &Horizon::default(),
+            tube: &stretch.tube,
+            four_wheel: settings.four_wheel,
+            tolerances: &VerifierTolerances::default(),
+        };
+        let verdict = check_trajectory(&setup, &trajectory);
+        let worst = verdict.largest_violation().map(|v| {
+            let mut v = *v;
+            v.at += from;
+            v.to_string()
+        });
+        let time = |k: usize| samples.get(k).map_or(0.0, |s| s.t_s);
+        judged.push(JudgedStretch {
+            side: stretch.side,
+            basis: stretch.basis,
+            from_s: time(from),
+            to_s: time(to.saturating_sub(1)),
+            tube: &stretch.tube,
+            inside: verdict.feasible,
+            peak_slip_deg: verdict.peak_slip_deg,
+            worst,
+        });
+    }
+    judged
+}
+
+/// "the inside lane (decided)", or each stretch with its times.
+fn judged_text(judged: &[JudgedStretch<'_>]) -> String {
+    let lane = |j: &JudgedStretch<'_>| match j.side {
+        Some(side) => format!(
+            "the {} lane ({})",
+            side.name(),
+            j.basis.name().replace('_', " ")
+        ),
+        None => "the plain road (no candidate lane)".to_owned(),
+    };
+    match judged {
+        [only] => lane(only),
+        _ => judged
+            .iter()
+            .map(|j| format!("{} from {:.2} to {:.2} s", lane(j), j.from_s, j.to_s))
+            .collect::<Vec<_>>()
+            .join(", then "),
+    }
+}
+
+/// A planning cycle, s.
+const CYCLE_S: f64 = 0.1;
 
 /// One row of the actual trajectory (the CSV's columns, in order; the
 /// JSON's rows as arrays): SI units and radians, slips in degrees.
