@@ -53,6 +53,7 @@ struct Run {
     trajectory: Value,
     plans: Vec<PlanMsg>,
     sim_stdout: String,
+    sim_succeeded: bool,
     processes: Processes,
 }
 
@@ -105,6 +106,7 @@ fn run(name: &str, perception: &[&str], run_s: &str) -> Run {
         trajectory,
         plans,
         sim_stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
+        sim_succeeded: output.status.success(),
         processes,
     }
 }
@@ -267,6 +269,73 @@ fn a_car_alongside_in_the_outside_lane_sends_the_car_inside() {
     );
     let clearance = run.assert_clear_of(&[alongside]);
     println!("inside change beside a car: smallest clearance {clearance:.2} m");
+}
+
+#[test]
+fn a_run_steering_inside_is_judged_by_the_sim_against_the_inside_lane() {
+    // A slower car alongside in the outside lane (overtaken at 25 m/s
+    // relative) cuts it until about 36 m ahead: the outside lane stays
+    // offered, first in perception's order, but no plan into it holds;
+    // the planner steers inside. The sim used to judge the run against
+    // perception's first tube (the outside change) and failed it.
+    let slow = Other {
+        offset_m: OUTSIDE_M,
+        position_m: 0.0,
+        speed_m_s: 10.0,
+        length_m: 4.6,
+        seen_from_s: 0.0,
+    };
+    let run = run(
+        "decision-judged-inside",
+        &[
+            "--lanes",
+            "outside,inside",
+            "--obstacle",
+            "65",
+            "--vehicle",
+            "outside:0:10",
+        ],
+        "2.5",
+    );
+    let decisions = run.decisions();
+    assert!(
+        decisions
+            .iter()
+            .all(|(d, s, k)| d == "steer" && s == "inside" && k == "plan"),
+        "{}",
+        run.context()
+    );
+    let last = run.audit.last().unwrap();
+    let sides: Vec<&str> = last["decision"]["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|c| c["side"].as_str())
+        .collect();
+    assert_eq!(sides, ["outside", "inside"], "outside still offered first");
+    let offset = run.final_offset_m();
+    assert!(
+        (-5.55..-1.85).contains(&offset),
+        "ends {offset:.2} m from the host lane's centre, not in the inside lane"
+    );
+    assert_eq!(
+        run.trajectory["judged_lane"], "inside",
+        "{}",
+        run.sim_stdout
+    );
+    let stretches = run.trajectory["judged_stretches"].as_array().unwrap();
+    assert_eq!(stretches.len(), 1, "{stretches:?}");
+    assert_eq!(stretches[0]["basis"], "decided");
+    assert_eq!(run.trajectory["inside_tube"], true, "{}", run.sim_stdout);
+    assert!(run.sim_succeeded, "{}", run.sim_stdout);
+    assert!(
+        run.sim_stdout
+            .contains("judged against the inside lane (decided)"),
+        "{}",
+        run.sim_stdout
+    );
+    let clearance = run.assert_clear_of(&[slow]);
+    println!("inside change beside a slow car: smallest clearance {clearance:.2} m");
 }
 
 #[test]
