@@ -1,13 +1,13 @@
 //! Foxglove's well-known schemas, as JSON, for the recordings: the scene
 //! (`foxglove.SceneUpdate`: the tube's edges, the planned and the actual
-//! path as line strips) and the car's pose (`foxglove.FrameTransform`,
+//! path as line strips, the obstacle as a cube) and the car's pose (`foxglove.FrameTransform`,
 //! `world` -> `car`), so that a recording opens in Foxglove's 3D panel with
 //! no set-up. Every field Foxglove's schemas require is written; those we
 //! never fill are typed [`Unused`] and always empty. The JSON Schemas
 //! declared with them are generated from these types (`crate::schema`), so
 //! they describe exactly what is written.
 
-use cis_core::wire::{PlanMsg, StateMsg, TubeMsg};
+use cis_core::wire::{ObstacleTrack, PlanMsg, StateMsg, TubeMsg};
 use schemars::JsonSchema;
 use serde::Serialize;
 
@@ -16,8 +16,8 @@ pub const WORLD_FRAME: &str = "world";
 /// The car's frame (its CG, x forward), child of the world frame.
 pub const CAR_FRAME: &str = "car";
 
-/// The element type of a list we always leave empty (arrows, cubes,
-/// deletions...): required by Foxglove's schemas, never filled here.
+/// The element type of a list we always leave empty (arrows, spheres,
+/// texts...): required by Foxglove's schemas, never filled here.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
 pub struct Unused {}
 
@@ -110,6 +110,25 @@ pub struct LinePrimitive {
     pub indices: Vec<u32>,
 }
 
+/// `foxglove.CubePrimitive`: a box centred on `pose`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+pub struct CubePrimitive {
+    pub pose: Pose,
+    /// Edge lengths along the pose's axes, m.
+    pub size: Vector3,
+    pub color: Color,
+}
+
+/// `foxglove.SceneEntityDeletion`; `type` 0 deletes the entity `id`
+/// (1 would delete every entity).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct SceneEntityDeletion {
+    pub timestamp: Time,
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub id: String,
+}
+
 /// `foxglove.SceneEntity`: what one topic shows under one id.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct SceneEntity {
@@ -121,7 +140,7 @@ pub struct SceneEntity {
     pub frame_locked: bool,
     pub metadata: Vec<Unused>,
     pub arrows: Vec<Unused>,
-    pub cubes: Vec<Unused>,
+    pub cubes: Vec<CubePrimitive>,
     pub spheres: Vec<Unused>,
     pub cylinders: Vec<Unused>,
     pub lines: Vec<LinePrimitive>,
@@ -133,7 +152,7 @@ pub struct SceneEntity {
 /// `foxglove.SceneUpdate`.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct SceneUpdate {
-    pub deletions: Vec<Unused>,
+    pub deletions: Vec<SceneEntityDeletion>,
     pub entities: Vec<SceneEntity>,
 }
 
@@ -163,25 +182,30 @@ fn line(points: impl IntoIterator<Item = (f64, f64)>, color: Color) -> LinePrimi
     }
 }
 
+/// An entity in the world frame, shown until replaced, with only `lines`.
+fn scene_entity(id: &str, stamp_ns: u64, lines: Vec<LinePrimitive>) -> SceneEntity {
+    SceneEntity {
+        timestamp: Time::from_ns(stamp_ns),
+        frame_id: WORLD_FRAME.into(),
+        id: id.into(),
+        lifetime: Time { sec: 0, nsec: 0 },
+        frame_locked: false,
+        metadata: Vec::new(),
+        arrows: Vec::new(),
+        cubes: Vec::new(),
+        spheres: Vec::new(),
+        cylinders: Vec::new(),
+        lines,
+        triangles: Vec::new(),
+        texts: Vec::new(),
+        models: Vec::new(),
+    }
+}
+
 fn entity(id: &str, stamp_ns: u64, lines: Vec<LinePrimitive>) -> SceneUpdate {
     SceneUpdate {
         deletions: Vec::new(),
-        entities: vec![SceneEntity {
-            timestamp: Time::from_ns(stamp_ns),
-            frame_id: WORLD_FRAME.into(),
-            id: id.into(),
-            lifetime: Time { sec: 0, nsec: 0 },
-            frame_locked: false,
-            metadata: Vec::new(),
-            arrows: Vec::new(),
-            cubes: Vec::new(),
-            spheres: Vec::new(),
-            cylinders: Vec::new(),
-            lines,
-            triangles: Vec::new(),
-            texts: Vec::new(),
-            models: Vec::new(),
-        }],
+        entities: vec![scene_entity(id, stamp_ns, lines)],
     }
 }
 
@@ -204,14 +228,65 @@ const ACTUAL: Color = Color {
     a: 1.0,
 };
 
-/// The tube's left and right edges (entity `tube`).
+const OBSTACLE: Color = Color {
+    r: 0.9,
+    g: 0.15,
+    b: 0.15,
+    a: 0.8,
+};
+
+/// The obstacle cube's height, m: drawn only (perception tracks none).
+pub const OBSTACLE_HEIGHT_M: f64 = 1.5;
+
+/// The id of the obstacle's entity.
+pub const OBSTACLE_ENTITY: &str = "obstacle";
+
+/// The obstacle's footprint as a cube standing on the road: the track
+/// gives its rear's middle, the cube's pose is its centre.
+pub fn obstacle_cube(track: &ObstacleTrack) -> CubePrimitive {
+    let half_m = 0.5 * track.assumed_length_m;
+    CubePrimitive {
+        pose: Pose {
+            position: Vector3 {
+                x: track.x_m + half_m * track.heading_rad.cos(),
+                y: track.y_m + half_m * track.heading_rad.sin(),
+                z: 0.5 * OBSTACLE_HEIGHT_M,
+            },
+            orientation: Quaternion::yaw(track.heading_rad),
+        },
+        size: Vector3 {
+            x: track.assumed_length_m,
+            y: track.assumed_width_m,
+            z: OBSTACLE_HEIGHT_M,
+        },
+        color: OBSTACLE,
+    }
+}
+
+/// The tube's left and right edges (entity `tube`) and the obstacle's cube
+/// (entity `obstacle`). A tube without an obstacle deletes the entity, so
+/// that a cube from an earlier run or tube is not left standing.
 pub fn tube_scene(tube: &TubeMsg) -> SceneUpdate {
+    let stamp_ns = tube.header.stamp_ns;
     let edge = |points: &[[f64; 2]]| line(points.iter().map(|p| (p[0], p[1])), EDGE);
-    entity(
+    let mut scene = entity(
         "tube",
-        tube.header.stamp_ns,
+        stamp_ns,
         vec![edge(&tube.tube.left), edge(&tube.tube.right)],
-    )
+    );
+    match &tube.obstacle {
+        Some(track) => {
+            let mut obstacle = scene_entity(OBSTACLE_ENTITY, stamp_ns, Vec::new());
+            obstacle.cubes.push(obstacle_cube(track));
+            scene.entities.push(obstacle);
+        }
+        None => scene.deletions.push(SceneEntityDeletion {
+            timestamp: Time::from_ns(stamp_ns),
+            kind: 0,
+            id: OBSTACLE_ENTITY.into(),
+        }),
+    }
+    scene
 }
 
 /// The plan's predicted CG path (entity `planned`).
@@ -243,6 +318,85 @@ pub fn car_transform(state: &StateMsg) -> FrameTransform {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cis_core::road::{generate, RoadSpec, OBSTACLE_LENGTH_M};
+    use cis_core::wire::{Header, WIRE_VERSION};
+
+    /// A tube message of the seed road, the obstacle 55 m ahead of the car.
+    fn seed_tube(obstacle: bool) -> TubeMsg {
+        let spec = RoadSpec::default();
+        let scenario = generate(&spec, &cis_core::VehicleParams::default()).unwrap();
+        TubeMsg {
+            header: Header {
+                version: WIRE_VERSION,
+                sequence: 1,
+                publisher_id: 2,
+                stamp_ns: 3_000_000_007,
+            },
+            tube: scenario.tube,
+            obstacle_present: obstacle,
+            cycle: 0,
+            candidates: Vec::new(),
+            obstacle: obstacle.then(|| ObstacleTrack::on_host_lane(&spec, 55.0, 0.0, 0.0)),
+        }
+    }
+
+    #[test]
+    fn the_obstacle_cube_sits_at_the_tracked_pose_with_its_size() {
+        let tube = seed_tube(true);
+        let track = tube.obstacle.unwrap();
+        let scene = tube_scene(&tube);
+        assert!(scene.deletions.is_empty());
+        let ids: Vec<&str> = scene.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["tube", "obstacle"]);
+        let entity = &scene.entities[1];
+        assert_eq!(entity.frame_id, WORLD_FRAME);
+        assert_eq!(entity.timestamp, Time::from_ns(3_000_000_007));
+        assert_eq!(entity.cubes.len(), 1);
+        let cube = entity.cubes[0];
+        // Half its length back along its heading is the tracked rear.
+        let p = cube.pose.position;
+        let half_m = 0.5 * cube.size.x;
+        let rear = [
+            p.x - half_m * track.heading_rad.cos(),
+            p.y - half_m * track.heading_rad.sin(),
+        ];
+        assert!(
+            (rear[0] - track.x_m).abs() < 1e-9 && (rear[1] - track.y_m).abs() < 1e-9,
+            "{cube:?} vs {track:?}"
+        );
+        assert_eq!(cube.pose.orientation, Quaternion::yaw(track.heading_rad));
+        assert_eq!(
+            cube.size,
+            Vector3 {
+                x: OBSTACLE_LENGTH_M,
+                y: 3.7,
+                z: OBSTACLE_HEIGHT_M
+            }
+        );
+        assert_eq!(p.z, 0.5 * OBSTACLE_HEIGHT_M, "it stands on the road");
+        // Its centre is on the host lane's centre, half its length beyond
+        // the obstacle's arc position (to the chord's sagitta on the curve).
+        let centre = RoadSpec::default().point(55.0 + 0.5 * OBSTACLE_LENGTH_M, 0.0);
+        assert!(
+            (p.x - centre[0]).hypot(p.y - centre[1]) < 0.01,
+            "{p:?} vs {centre:?}"
+        );
+    }
+
+    #[test]
+    fn a_tube_without_an_obstacle_deletes_the_cube() {
+        let scene = tube_scene(&seed_tube(false));
+        let ids: Vec<&str> = scene.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["tube"]);
+        assert_eq!(
+            scene.deletions,
+            [SceneEntityDeletion {
+                timestamp: Time::from_ns(3_000_000_007),
+                kind: 0,
+                id: "obstacle".into(),
+            }]
+        );
+    }
 
     #[test]
     fn yaw_quaternion_is_unit_and_turns_about_z() {
@@ -292,5 +446,19 @@ mod tests {
         line.sort();
         assert_eq!(keys(&scene["entities"][0]["lines"][0]), line);
         assert_eq!(scene["entities"][0]["lines"][0]["points"][1]["y"], 0.5);
+        // The obstacle's cube, and the deletion when there is none.
+        let with = serde_json::to_value(tube_scene(&seed_tube(true))).unwrap();
+        let obstacle = &with["entities"][1];
+        assert_eq!(keys(obstacle), entity);
+        assert_eq!(keys(&obstacle["cubes"][0]), ["color", "pose", "size"]);
+        assert_eq!(keys(&obstacle["cubes"][0]["size"]), ["x", "y", "z"]);
+        assert_eq!(
+            keys(&obstacle["cubes"][0]["pose"]),
+            ["orientation", "position"]
+        );
+        assert_eq!(keys(&obstacle["cubes"][0]["color"]), ["a", "b", "g", "r"]);
+        let without = serde_json::to_value(tube_scene(&seed_tube(false))).unwrap();
+        assert_eq!(keys(&without["deletions"][0]), ["id", "timestamp", "type"]);
+        assert_eq!(without["deletions"][0]["type"], 0);
     }
 }

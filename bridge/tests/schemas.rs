@@ -85,10 +85,12 @@ fn samples() -> Vec<(&'static str, Value)> {
             side: cis_core::wire::CandidateSide::Outside,
             tube: scenario.tube.clone(),
         }],
-        obstacle: Some(cis_core::wire::ObstacleTrack {
-            distance_m: 52.5,
-            speed_m_s: 0.0,
-        }),
+        obstacle: Some(cis_core::wire::ObstacleTrack::on_host_lane(
+            &scenario.spec,
+            52.5,
+            0.0,
+            0.0,
+        )),
         tube: scenario.tube,
         obstacle_present: true,
         cycle: 0,

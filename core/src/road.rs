@@ -43,6 +43,10 @@ pub const SPEED_RANGE_M_S: (f64, f64) = (5.0, 70.0);
 /// bend up to a curve indistinguishable from a straight road.
 pub const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
 
+/// The obstacle's length along the host lane that perception assumes (it
+/// measures none), m; its width is the host lane's.
+pub const OBSTACLE_LENGTH_M: f64 = 4.0;
+
 /// Geometry of the generated road and tube.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoadSpec {
@@ -96,7 +100,8 @@ pub struct Scenario {
     pub initial_state: StateVector,
     /// The painted lane lines (unsqueezed), for plots: right edge, middle, left edge.
     pub lane_lines: Vec<Vec<Point>>,
-    /// Corners of the obstacle's footprint (the host lane's width, 4 m long).
+    /// Corners of the obstacle's footprint (the host lane's width,
+    /// [`OBSTACLE_LENGTH_M`] long).
     pub obstacle: [Point; 4],
 }
 
@@ -145,6 +150,16 @@ impl RoadSpec {
                     ]
                 }
             },
+        }
+    }
+
+    /// Heading of the host lane's centre at arc length `s_m`, rad (0 along
+    /// +x, counter-clockwise positive; not wrapped).
+    pub fn heading_rad(&self, s_m: f64) -> f64 {
+        match (self.radius_m, self.turn) {
+            (None, _) => 0.0,
+            (Some(r), Turn::Right) => -s_m / r,
+            (Some(r), Turn::Left) => s_m / r,
         }
     }
 
@@ -302,8 +317,8 @@ pub fn generate(spec: &RoadSpec, params: &VehicleParams) -> Result<Scenario, Roa
     let lane_lines = vec![line(low), line((low + high) / 2.0), line(high)];
     let obstacle = [
         spec.point(spec.obstacle_m, -half),
-        spec.point(spec.obstacle_m + 4.0, -half),
-        spec.point(spec.obstacle_m + 4.0, half),
+        spec.point(spec.obstacle_m + OBSTACLE_LENGTH_M, -half),
+        spec.point(spec.obstacle_m + OBSTACLE_LENGTH_M, half),
         spec.point(spec.obstacle_m, half),
     ];
     Ok(Scenario {
@@ -394,6 +409,26 @@ mod tests {
         assert_eq!(tube.target_lane, RoadSpec::default().lane_centre(0.0));
         let last = tube.right.len() - 1;
         assert!((radius(tube.right[last]) - 499.60).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_heading_is_the_tangent_of_the_host_lane() {
+        for radius_m in [Some(500.0), Some(60.0), None] {
+            for turn in [Turn::Right, Turn::Left] {
+                let spec = RoadSpec {
+                    radius_m,
+                    turn,
+                    ..RoadSpec::default()
+                };
+                for s_m in [0.0, 55.0, 140.0] {
+                    // The direction of a short chord centred on s_m.
+                    let (a, b) = (spec.point(s_m - 1e-3, 0.0), spec.point(s_m + 1e-3, 0.0));
+                    let chord_rad = (b[1] - a[1]).atan2(b[0] - a[0]);
+                    let error_rad = crate::lane::wrap_angle(spec.heading_rad(s_m) - chord_rad);
+                    assert!(error_rad.abs() < 1e-9, "{radius_m:?} {turn:?} {s_m}");
+                }
+            }
+        }
     }
 
     #[test]

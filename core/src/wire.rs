@@ -8,11 +8,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::road::RoadSpec;
 use crate::state::{StateVector, SteeringRates};
 use crate::tube::DrivableTube;
 
 /// Version of the wire format; bumped on every incompatible change.
-pub const WIRE_VERSION: u16 = 4;
+pub const WIRE_VERSION: u16 = 5;
 
 /// Largest encoded message accepted, bytes (a tube of the default maximum
 /// quadrangles is about 130 KiB; a tube message carries up to four: its
@@ -94,6 +95,38 @@ pub struct ObstacleTrack {
     pub distance_m: f64,
     /// The obstacle's speed along its lane, m/s (constant over the horizon).
     pub speed_m_s: f64,
+    /// Where the obstacle is in the road's (the run's) frame, m: the middle
+    /// of its rear, on the host lane's centre (the point `distance_m`
+    /// measures to). Added in version 5.
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Its heading there, rad: the host lane's, which it drives along.
+    /// Added in version 5.
+    pub heading_rad: f64,
+    /// The footprint perception assumes, m (it measures none): along its
+    /// heading from the rear, and across, centred on the host lane. Added
+    /// in version 5.
+    pub assumed_length_m: f64,
+    pub assumed_width_m: f64,
+}
+
+impl ObstacleTrack {
+    /// The obstacle with its rear at arc length `obstacle_m` of the host
+    /// lane's centre of `road`, tracked from a car whose CG is at arc
+    /// length `car_arc_m`, with the footprint the road generator gives it
+    /// ([`crate::road::OBSTACLE_LENGTH_M`] long, the lane's width).
+    pub fn on_host_lane(road: &RoadSpec, obstacle_m: f64, car_arc_m: f64, speed_m_s: f64) -> Self {
+        let [x_m, y_m] = road.point(obstacle_m, 0.0);
+        Self {
+            distance_m: obstacle_m - car_arc_m,
+            speed_m_s,
+            x_m,
+            y_m,
+            heading_rad: road.heading_rad(obstacle_m),
+            assumed_length_m: crate::road::OBSTACLE_LENGTH_M,
+            assumed_width_m: road.lane_width_m,
+        }
+    }
 }
 
 /// Most candidates a tube message carries (outside, inside, host).
@@ -441,7 +474,16 @@ impl WireMessage for TubeMsg {
             });
         }
         if let Some(track) = &self.obstacle {
-            if !finite([&track.distance_m, &track.speed_m_s]) {
+            let values = [
+                &track.distance_m,
+                &track.speed_m_s,
+                &track.x_m,
+                &track.y_m,
+                &track.heading_rad,
+                &track.assumed_length_m,
+                &track.assumed_width_m,
+            ];
+            if !finite(values) {
                 return Err(DecodeError::NotFinite {
                     topic: Self::TOPIC,
                     field: "obstacle",
@@ -620,6 +662,18 @@ mod tests {
         }
     }
 
+    fn track() -> ObstacleTrack {
+        ObstacleTrack {
+            distance_m: 55.0,
+            speed_m_s: 3.0,
+            x_m: 54.7,
+            y_m: -3.0,
+            heading_rad: -0.11,
+            assumed_length_m: crate::road::OBSTACLE_LENGTH_M,
+            assumed_width_m: 3.7,
+        }
+    }
+
     fn state() -> StateMsg {
         StateMsg {
             header: header(3),
@@ -662,10 +716,7 @@ mod tests {
                 side: CandidateSide::Inside,
                 tube: scenario.tube.clone(),
             }],
-            obstacle: Some(ObstacleTrack {
-                distance_m: 55.0,
-                speed_m_s: 3.0,
-            }),
+            obstacle: Some(track()),
         };
         assert_eq!(decode::<TubeMsg>(&encode(&tube)).unwrap(), tube);
         let command = CommandMsg {
@@ -763,17 +814,26 @@ mod tests {
         let text = decode::<TubeMsg>(&encode(&tube)).unwrap_err().to_string();
         assert!(text.contains("4 candidates, at most 3"), "{text}");
         tube.candidates.truncate(1);
-        tube.obstacle = Some(ObstacleTrack {
-            distance_m: f64::NAN,
-            speed_m_s: 0.0,
-        });
-        assert!(matches!(
-            decode::<TubeMsg>(&encode(&tube)),
-            Err(DecodeError::NotFinite {
-                field: "obstacle",
-                ..
-            })
-        ));
+        // The distance and, since version 5, the pose are checked.
+        for bad in [
+            ObstacleTrack {
+                distance_m: f64::NAN,
+                ..track()
+            },
+            ObstacleTrack {
+                y_m: f64::INFINITY,
+                ..track()
+            },
+        ] {
+            tube.obstacle = Some(bad);
+            assert!(matches!(
+                decode::<TubeMsg>(&encode(&tube)),
+                Err(DecodeError::NotFinite {
+                    field: "obstacle",
+                    ..
+                })
+            ));
+        }
         let mut decision = steer();
         decision.candidates[0].peak_slip_deg = Some(f64::INFINITY);
         let plan = PlanMsg {
@@ -839,6 +899,62 @@ mod tests {
                 "{text}"
             );
         }
+    }
+
+    /// Version 4's obstacle: no pose, no size.
+    #[derive(Serialize, Deserialize)]
+    struct ObstacleTrackV4 {
+        distance_m: f64,
+        speed_m_s: f64,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    struct TubeMsgV4 {
+        header: Header,
+        tube: DrivableTube,
+        obstacle_present: bool,
+        cycle: u64,
+        candidates: Vec<CandidateTube>,
+        obstacle: Option<ObstacleTrackV4>,
+    }
+
+    #[test]
+    fn a_version_4_tube_is_refused_by_its_header_and_unreadable_without_it() {
+        let scenario = crate::road::generate(
+            &crate::road::RoadSpec::default(),
+            &crate::VehicleParams::default(),
+        )
+        .unwrap();
+        let mut old = TubeMsgV4 {
+            header: Header {
+                version: 4,
+                ..header(1)
+            },
+            tube: scenario.tube,
+            obstacle_present: true,
+            cycle: 4,
+            candidates: Vec::new(),
+            obstacle: Some(ObstacleTrackV4 {
+                distance_m: 55.0,
+                speed_m_s: 0.0,
+            }),
+        };
+        let bytes = postcard::to_allocvec(&old).unwrap();
+        let text = decode::<TubeMsg>(&bytes).unwrap_err().to_string();
+        assert!(
+            text.contains(&format!(
+                "tube message has wire version 4, this build speaks version {WIRE_VERSION}"
+            )),
+            "{text}"
+        );
+        // Postcard is not self-describing: the same bytes under today's
+        // version number are not a version-5 tube, which is why it changed.
+        old.header.version = WIRE_VERSION;
+        let bytes = postcard::to_allocvec(&old).unwrap();
+        assert!(matches!(
+            decode::<TubeMsg>(&bytes),
+            Err(DecodeError::Malformed { topic: "tube", .. })
+        ));
     }
 
     #[test]

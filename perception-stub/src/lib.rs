@@ -395,10 +395,13 @@ impl TubeSchedule {
             return perceived;
         }
         let obstacle_m = self.obstacle_at(t_s);
-        perceived.obstacle = Some(ObstacleTrack {
-            distance_m: obstacle_m - car.arc_m,
-            speed_m_s: self.traffic.obstacle_speed_m_s,
-        });
+        // In the run's frame, as the tube's points.
+        perceived.obstacle = Some(ObstacleTrack::on_host_lane(
+            &self.road,
+            obstacle_m,
+            car.arc_m,
+            self.traffic.obstacle_speed_m_s,
+        ));
         if self.traffic.is_single() {
             // Today's tube, exactly (jittered or not).
             perceived.candidates = vec![CandidateTube {
@@ -579,6 +582,11 @@ fn check_publishable(
         obstacle: Some(ObstacleTrack {
             distance_m: f64::MAX,
             speed_m_s: f64::MAX,
+            x_m: f64::MAX,
+            y_m: f64::MAX,
+            heading_rad: f64::MAX,
+            assumed_length_m: f64::MAX,
+            assumed_width_m: f64::MAX,
         }),
     };
     let mut buffer = vec![0; MAX_MESSAGE_BYTES];
@@ -608,6 +616,27 @@ mod tests {
         after.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
         // 55 m ahead of the car at 0.5 s: the car cruises 17.5 m meanwhile.
         after.check_start([17.0, -0.3], 105.0, 0.0).unwrap();
+    }
+
+    #[test]
+    fn the_obstacle_is_tracked_where_it_sits_on_the_seed_road() {
+        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.5).unwrap();
+        let track = schedule.perceived(1.0, 10).obstacle.unwrap();
+        // The seed's right-hand curve of 500 m about (0, -500): the obstacle
+        // appears 55 m ahead of the car at 0.5 s, the car cruising 35 m/s.
+        let arc_m = 55.0 + 35.0 * 0.5;
+        let angle_rad = arc_m / 500.0;
+        let expected = [500.0 * angle_rad.sin(), -500.0 + 500.0 * angle_rad.cos()];
+        assert!(
+            (track.x_m - expected[0]).abs() < 1e-9 && (track.y_m - expected[1]).abs() < 1e-9,
+            "{track:?} not at {expected:?}"
+        );
+        assert!((track.heading_rad + angle_rad).abs() < 1e-12, "{track:?}");
+        assert!((track.distance_m - (arc_m - 35.0)).abs() < 1e-9, "{track:?}");
+        assert_eq!(
+            (track.assumed_length_m, track.assumed_width_m),
+            (cis_core::road::OBSTACLE_LENGTH_M, 3.7)
+        );
     }
 
     #[test]

@@ -295,10 +295,12 @@ fn decision_latency(samples: usize) {
                         tube: tube(LaneChangeSide::Inside).tube,
                     },
                 ],
-                obstacle: Some(ObstacleTrack {
-                    distance_m: obstacle_m,
-                    speed_m_s: 0.0,
-                }),
+                obstacle: Some(ObstacleTrack::on_host_lane(
+                    &outside.spec,
+                    obstacle_m,
+                    0.0,
+                    0.0,
+                )),
             };
             let mut decider =
                 Decider::new(|| config.build(), BrakingSettings::default()).expect("decider");

@@ -52,10 +52,12 @@ fn message(obstacle_m: f64, sides: &[LaneChangeSide]) -> (TubeMsg, cis_core::Sta
         obstacle_present: true,
         cycle: 0,
         candidates,
-        obstacle: Some(ObstacleTrack {
-            distance_m: obstacle_m,
-            speed_m_s: 0.0,
-        }),
+        obstacle: Some(ObstacleTrack::on_host_lane(
+            &first.spec,
+            obstacle_m,
+            0.0,
+            0.0,
+        )),
     };
     (message, first.initial_state)
 }

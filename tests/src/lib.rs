@@ -337,3 +337,21 @@ pub fn free_port() -> u16 {
         .map(|a| a.port())
         .expect("a free loopback port")
 }
+
+/// The middle of the rear of a Foxglove `CubePrimitive` (JSON) lying flat,
+/// [x, y] m: its centre less half its length along its yaw. The monitor
+/// draws the obstacle's cube from the tracked rear, so this recovers it.
+pub fn cube_rear_m(cube: &serde_json::Value) -> [f64; 2] {
+    let number = |v: &serde_json::Value| v.as_f64().unwrap_or_else(|| panic!("a number: {cube}"));
+    let (position, q) = (&cube["pose"]["position"], &cube["pose"]["orientation"]);
+    assert!(
+        number(&q["x"]) == 0.0 && number(&q["y"]) == 0.0,
+        "a cube turned about z only: {cube}"
+    );
+    let yaw_rad = 2.0 * number(&q["z"]).atan2(number(&q["w"]));
+    let half_m = 0.5 * number(&cube["size"]["x"]);
+    [
+        number(&position["x"]) - half_m * yaw_rad.cos(),
+        number(&position["y"]) - half_m * yaw_rad.sin(),
+    ]
+}

@@ -96,10 +96,12 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
             side: cis_core::wire::CandidateSide::Outside,
             tube: scenario.tube,
         }],
-        obstacle: Some(cis_core::wire::ObstacleTrack {
-            distance_m: 55.0,
-            speed_m_s: 0.0,
-        }),
+        obstacle: Some(cis_core::wire::ObstacleTrack::on_host_lane(
+            &scenario.spec,
+            55.0,
+            0.0,
+            0.0,
+        )),
     };
     tubes.send(&tube).unwrap();
     states.send(&state).unwrap();
@@ -199,10 +201,12 @@ fn a_stale_state_gives_the_flagged_fallback() {
                 side: cis_core::wire::CandidateSide::Outside,
                 tube: scenario.tube,
             }],
-            obstacle: Some(cis_core::wire::ObstacleTrack {
-                distance_m: 55.0,
-                speed_m_s: 0.0,
-            }),
+            obstacle: Some(cis_core::wire::ObstacleTrack::on_host_lane(
+                &scenario.spec,
+                55.0,
+                0.0,
+                0.0,
+            )),
         })
         .unwrap();
     let mut header = states.next_header();
@@ -271,10 +275,12 @@ fn a_stale_tube_gives_the_flagged_fallback() {
                 side: cis_core::wire::CandidateSide::Outside,
                 tube: scenario.tube,
             }],
-            obstacle: Some(cis_core::wire::ObstacleTrack {
-                distance_m: 55.0,
-                speed_m_s: 0.0,
-            }),
+            obstacle: Some(cis_core::wire::ObstacleTrack::on_host_lane(
+                &scenario.spec,
+                55.0,
+                0.0,
+                0.0,
+            )),
         })
         .unwrap();
     let state = StateMsg {

@@ -1,9 +1,11 @@
 //! The live view (`cis-monitor --foxglove-ws`) against a real run: the seed
-//! scenario in lockstep, a bridge, and a Python client that speaks the
-//! Foxglove WebSocket protocol (`deploy/python/foxglove_live.py`, websockets
-//! from the pinned `deploy/python/requirements.txt`). Its tube edges must be
-//! the tubes the bridge mirrored as JSON (read by a second monitor), and its
-//! scene messages those of the MCAP the same monitor records.
+//! scenario in lockstep with the obstacle appearing late, a bridge, and a
+//! Python client that speaks the Foxglove WebSocket protocol
+//! (`deploy/python/foxglove_live.py`, websockets from the pinned
+//! `deploy/python/requirements.txt`). Its tube edges must be
+//! the tubes the bridge mirrored as JSON (read by a second monitor), its
+//! obstacle cube at their obstacle, and its scene messages those of the
+//! MCAP the same monitor records.
 
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
@@ -49,6 +51,28 @@ fn scene_edges(scene: &Value) -> Option<(u64, Vec<Value>)> {
         })
         .collect();
     Some((stamp_ns, edges))
+}
+
+/// What a tube's scene says of the obstacle, by the scene's stamp: the
+/// rear of its cube (`None`: no cube), and whether it deletes the entity.
+fn scene_obstacle(scene: &Value) -> Option<(u64, Option<[f64; 2]>, bool)> {
+    let (stamp_ns, _) = scene_edges(scene)?;
+    let entities = scene["entities"].as_array()?;
+    let cubes: Vec<&Value> = entities
+        .iter()
+        .filter(|e| e["id"] == "obstacle")
+        .flat_map(|e| e["cubes"].as_array().expect("cubes"))
+        .collect();
+    assert!(cubes.len() <= 1, "one cube at most: {scene}");
+    let deleted = scene["deletions"]
+        .as_array()?
+        .iter()
+        .any(|d| d["id"] == "obstacle" && d["type"] == 0);
+    Some((
+        stamp_ns,
+        cubes.first().map(|c| cis_tests::cube_rear_m(c)),
+        deleted,
+    ))
 }
 
 #[test]
@@ -105,13 +129,16 @@ fn a_foxglove_websocket_client_sees_the_planners_tubes_live() {
     // The Zenoh subscribers too (their sessions open in well under this).
     std::thread::sleep(Duration::from_millis(1500));
 
-    processes.spawn("perception", processes.command("perception-stub"));
+    // The obstacle appears half a second in: tubes before it and with it.
+    let mut perception = processes.command("perception-stub");
+    perception.args(["--obstacle-appears", "0.5"]);
+    processes.spawn("perception", perception);
     let mut planner = processes.command("planner");
     planner.args(["--lockstep", "--audit", "audit.jsonl"]);
     processes.spawn("planner", planner);
     let sim = processes
         .command("vehicle-sim")
-        .args(["--lockstep", "--run", "3", "--out", "trajectory.json"])
+        .args(["--lockstep", "--run", "3.5", "--out", "trajectory.json"])
         .output()
         .expect("run vehicle-sim");
     assert_eq!(sim.status.code(), Some(0), "vehicle-sim");
@@ -200,7 +227,7 @@ fn a_foxglove_websocket_client_sees_the_planners_tubes_live() {
         .collect();
 
     // The tubes the bridge mirrored (what the planner got from perception).
-    let mirrored_tubes: BTreeMap<u64, Vec<Value>> = String::from_utf8_lossy(&mirror.stdout)
+    let mirrored: BTreeMap<u64, Value> = String::from_utf8_lossy(&mirror.stdout)
         .lines()
         .filter_map(|line| {
             let mut fields = line.splitn(3, '\t');
@@ -211,10 +238,14 @@ fn a_foxglove_websocket_client_sees_the_planners_tubes_live() {
             }
             let tube: Value = serde_json::from_str(payload).expect("a JSON tube");
             let stamp_ns = tube["header"]["stamp_ns"].as_u64().expect("stamp");
-            Some((
-                stamp_ns,
-                vec![tube["tube"]["left"].clone(), tube["tube"]["right"].clone()],
-            ))
+            Some((stamp_ns, tube))
+        })
+        .collect();
+    let mirrored_tubes: BTreeMap<u64, Vec<Value>> = mirrored
+        .iter()
+        .map(|(stamp_ns, tube)| {
+            let edges = vec![tube["tube"]["left"].clone(), tube["tube"]["right"].clone()];
+            (*stamp_ns, edges)
         })
         .collect();
     assert!(
@@ -232,6 +263,41 @@ fn a_foxglove_websocket_client_sees_the_planners_tubes_live() {
             "the live tube's edges at stamp {stamp_ns} are the mirrored tube's"
         );
     }
+
+    // The obstacle's cube: none (and the entity deleted) before it appears,
+    // then at the mirrored track, which is where the seed road puts it: its
+    // rear 55 m along the host lane's centre ahead of where the car,
+    // cruising 35 m/s, is at 0.5 s (perception's default distance).
+    let live_obstacles: BTreeMap<u64, (Option<[f64; 2]>, bool)> = live_scenes
+        .iter()
+        .filter_map(|(_, s)| scene_obstacle(s))
+        .map(|(stamp_ns, rear, deleted)| (stamp_ns, (rear, deleted)))
+        .collect();
+    let on_road = cis_core::road::RoadSpec::default().point(55.0 + 35.0 * 0.5, 0.0);
+    let (mut without, mut with) = (0, 0);
+    for (stamp_ns, tube) in &mirrored {
+        let (rear, deleted) = live_obstacles[stamp_ns];
+        let track = &tube["obstacle"];
+        if track.is_null() {
+            assert!(rear.is_none() && deleted, "at {stamp_ns}: {rear:?}");
+            without += 1;
+            continue;
+        }
+        let tracked = [&track["x_m"], &track["y_m"]].map(|v| v.as_f64().expect("a position"));
+        let rear = rear.unwrap_or_else(|| panic!("no cube at {stamp_ns}: {track}"));
+        assert!(!deleted, "at {stamp_ns}");
+        for i in 0..2 {
+            assert!(
+                (rear[i] - tracked[i]).abs() < 1e-9 && (tracked[i] - on_road[i]).abs() < 1e-9,
+                "at {stamp_ns}: cube's rear {rear:?}, tracked {tracked:?}, on the road {on_road:?}"
+            );
+        }
+        with += 1;
+    }
+    assert!(
+        without > 0 && with > 0,
+        "tubes before the obstacle ({without}) and with it ({with})"
+    );
 
     // Live and recorded: the same scene messages with the same log times.
     let bytes = std::fs::read(processes.dir.join("run.mcap")).expect("the monitor wrote run.mcap");

@@ -112,6 +112,9 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
     // The Foxglove scene: entities by id, and the first tube drawn against the first tube recorded.
     let mut scene_entities = std::collections::BTreeMap::<String, usize>::new();
     let (mut first_tube_left, mut first_scene_left) = (None, None);
+    // The obstacle: each recorded tube's track and each scene's cube, by stamp.
+    let mut tube_obstacles = std::collections::BTreeMap::<u64, serde_json::Value>::new();
+    let mut scene_cubes = std::collections::BTreeMap::<u64, serde_json::Value>::new();
     for message in mcap::MessageStream::new(&bytes).expect("a valid MCAP file") {
         let message = message.expect("a valid MCAP message");
         assert_eq!(message.channel.message_encoding, "json");
@@ -132,22 +135,35 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
             _ => assert_eq!(schema.name, format!("cis.{topic}")),
         }
         match topic {
-            "tube" if first_tube_left.is_none() => {
-                first_tube_left = Some(value["tube"]["left"].clone())
+            "tube" => {
+                if first_tube_left.is_none() {
+                    first_tube_left = Some(value["tube"]["left"].clone());
+                }
+                let stamp_ns = value["header"]["stamp_ns"].as_u64().expect("stamp");
+                tube_obstacles.insert(stamp_ns, value["obstacle"].clone());
             }
             "scene" => {
-                let entity = &value["entities"][0];
-                let id = entity["id"].as_str().expect("entity id").to_owned();
-                if id == "tube" && first_scene_left.is_none() {
-                    let left: Vec<serde_json::Value> = entity["lines"][0]["points"]
-                        .as_array()
-                        .expect("points")
-                        .iter()
-                        .map(|p| serde_json::json!([p["x"], p["y"]]))
-                        .collect();
-                    first_scene_left = Some(serde_json::Value::from(left));
+                for entity in value["entities"].as_array().expect("entities") {
+                    let id = entity["id"].as_str().expect("entity id").to_owned();
+                    if id == "tube" && first_scene_left.is_none() {
+                        let left: Vec<serde_json::Value> = entity["lines"][0]["points"]
+                            .as_array()
+                            .expect("points")
+                            .iter()
+                            .map(|p| serde_json::json!([p["x"], p["y"]]))
+                            .collect();
+                        first_scene_left = Some(serde_json::Value::from(left));
+                    }
+                    if id == "obstacle" {
+                        let stamp = &entity["timestamp"];
+                        let stamp_ns = stamp["sec"].as_u64().expect("sec") * 1_000_000_000
+                            + stamp["nsec"].as_u64().expect("nsec");
+                        assert_eq!(entity["frame_id"], "world");
+                        assert_eq!(entity["cubes"].as_array().map(Vec::len), Some(1));
+                        scene_cubes.insert(stamp_ns, entity["cubes"][0].clone());
+                    }
+                    *scene_entities.entry(id).or_default() += 1;
                 }
-                *scene_entities.entry(id).or_default() += 1;
             }
             _ => {}
         }
@@ -182,6 +198,27 @@ fn monitor_on_host_b_receives_every_cycle_of_the_seed_run() {
         first_scene_left, first_tube_left,
         "the scene's left edge is the tube's"
     );
+    // The seed's obstacle is there from the start: every tube draws its
+    // cube, at the tube's track, which is where the seed road puts it (its
+    // rear 55 m along the host lane's centre, perception's default).
+    assert_eq!(
+        scene_cubes.keys().collect::<Vec<_>>(),
+        tube_obstacles.keys().collect::<Vec<_>>(),
+        "one obstacle cube per tube, by stamp"
+    );
+    let seed = cis_core::road::RoadSpec::default();
+    let on_road = seed.point(55.0, 0.0);
+    for (stamp_ns, track) in &tube_obstacles {
+        let tracked = [&track["x_m"], &track["y_m"]].map(|v| v.as_f64().expect("a position"));
+        let rear = cis_tests::cube_rear_m(&scene_cubes[stamp_ns]);
+        for i in 0..2 {
+            assert!(
+                (rear[i] - tracked[i]).abs() < 1e-9 && (tracked[i] - on_road[i]).abs() < 1e-9,
+                "at {stamp_ns}: cube's rear {rear:?}, tracked {tracked:?}, on the road {on_road:?}"
+            );
+        }
+        assert_eq!(track["heading_rad"].as_f64(), Some(seed.heading_rad(55.0)));
+    }
 }
 
 #[test]
