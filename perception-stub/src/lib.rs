@@ -624,7 +624,7 @@ mod tests {
         let track = schedule.perceived(1.0, 10).obstacle.unwrap();
         // The seed's right-hand curve of 500 m about (0, -500): the obstacle
         // appears 55 m ahead of the car at 0.5 s, the car cruising 35 m/s.
-        let arc_m = 55.0 + 35.0 * 0.5;
+        let arc_m: f64 = 55.0 + 35.0 * 0.5;
         let angle_rad = arc_m / 500.0;
         let expected = [500.0 * angle_rad.sin(), -500.0 + 500.0 * angle_rad.cos()];
         assert!(
@@ -632,7 +632,10 @@ mod tests {
             "{track:?} not at {expected:?}"
         );
         assert!((track.heading_rad + angle_rad).abs() < 1e-12, "{track:?}");
-        assert!((track.distance_m - (arc_m - 35.0)).abs() < 1e-9, "{track:?}");
+        assert!(
+            (track.distance_m - (arc_m - 35.0)).abs() < 1e-9,
+            "{track:?}"
+        );
         assert_eq!(
             (track.assumed_length_m, track.assumed_width_m),
             (cis_core::road::OBSTACLE_LENGTH_M, 3.7)
