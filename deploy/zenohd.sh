@@ -47,7 +47,17 @@ touch "$build/fetch/src/lib.rs"
     for crate in "${crates[@]}"; do echo "$crate = \"=$version\""; done
 } > "$build/fetch/Cargo.toml"
 cargo fetch --quiet --manifest-path "$build/fetch/Cargo.toml" >&2
-members=()
+# The transports the project's configs use, and no others: with the
+# defaults off, this member's zenoh features are the only ones beyond
+# what zenohd and the plugins ask for themselves (one resolution, so one
+# feature set for all three).
+mkdir -p "$build/cis-zenoh-features/src"
+touch "$build/cis-zenoh-features/src/lib.rs"
+{
+    printf '[package]\nname = "cis-zenoh-features"\nversion = "0.0.0"\nedition = "2021"\n[dependencies]\n'
+    echo "zenoh = { version = \"=$version\", default-features = false, features = [\"transport_tcp\", \"transport_tls\"] }"
+} > "$build/cis-zenoh-features/Cargo.toml"
+members=("\"cis-zenoh-features\"")
 for crate in "${crates[@]}"; do
     archive=$(ls "${CARGO_HOME:-$HOME/.cargo}"/registry/cache/*/"$crate-$version.crate" | head -n 1)
     tar -xzf "$archive" -C "$build"
@@ -57,6 +67,8 @@ done
 cp "$build/zenohd-$version/Cargo.lock" "$build/Cargo.lock"
 
 cargo build --release --workspace --quiet --manifest-path "$build/Cargo.toml" \
+    --no-default-features \
+    --features zenoh-plugin-rest/dynamic_plugin,zenoh-plugin-storage-manager/dynamic_plugin \
     --target-dir "$build/target" >&2
 cp "$build/target/release/zenohd" "$dir/bin/"
 for plugin in "${plugins[@]}"; do

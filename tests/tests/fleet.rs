@@ -122,20 +122,44 @@ fn vehicle(lan: &Lan, host: usize, id: &str, bridge_args: &[&str], lockstep: boo
     processes
 }
 
-fn monitor(lan: &Lan, dir: &Path, args: &[&str]) -> Child {
-    lan.command_in(CONTROL, &bin_dir().join("cis-monitor"))
-        .args(args)
-        .current_dir(dir)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start cis-monitor")
+/// A child process killed if the test fails before it is waited for, so
+/// that a failed test leaves no monitor or sim running.
+struct Watched(Option<Child>);
+
+impl Watched {
+    fn spawn(command: &mut Command, what: &str) -> Self {
+        let child = command
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {what}: {e}"));
+        Self(Some(child))
+    }
+
+    fn output(mut self) -> std::process::Output {
+        let child = self.0.take().expect("waited for once");
+        child.wait_with_output().expect("the process ends")
+    }
+}
+
+impl Drop for Watched {
+    fn drop(&mut self) {
+        if let Some(child) = &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+fn monitor(lan: &Lan, dir: &Path, args: &[&str]) -> Watched {
+    let mut command = lan.command_in(CONTROL, &bin_dir().join("cis-monitor"));
+    command.args(args).current_dir(dir).env("RUST_LOG", "warn");
+    Watched::spawn(&mut command, "cis-monitor")
 }
 
 /// The monitor's JSON lines: the cycles and the summary (the last line).
-fn finished(child: Child, what: &str) -> (Vec<Value>, Value) {
-    let output = child.wait_with_output().expect("monitor finished");
+fn finished(child: Watched, what: &str) -> (Vec<Value>, Value) {
+    let output = child.output();
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         output.status.success(),
@@ -150,18 +174,14 @@ fn finished(child: Child, what: &str) -> (Vec<Value>, Value) {
     (lines, summary)
 }
 
-fn run_sim(lan: &Lan, host: usize, processes: &Processes, args: &[&str]) -> Child {
-    processes
-        .command_on(lan, host, "vehicle-sim")
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start vehicle-sim")
+fn run_sim(lan: &Lan, host: usize, processes: &Processes, args: &[&str]) -> Watched {
+    let mut command = processes.command_on(lan, host, "vehicle-sim");
+    command.args(args);
+    Watched::spawn(&mut command, "vehicle-sim")
 }
 
-fn sim_succeeded(child: Child, what: &str) -> String {
-    let output = child.wait_with_output().expect("sim finished");
+fn sim_succeeded(child: Watched, what: &str) -> String {
+    let output = child.output();
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     assert_eq!(
         output.status.code(),
@@ -243,39 +263,46 @@ fn four_vehicles_through_the_router_lose_nothing_and_a_late_joiner_gets_their_la
             "120",
         ],
     );
-    let python_monitor = lan
-        .command_in(CONTROL, &python())
-        .arg(repo().join("deploy/python/monitor.py"))
-        .args([
-            "--mode",
-            "client",
-            "--connect",
-            &router,
-            "--vehicle-id",
-            "veh2",
-            "--json",
-            "--idle-timeout",
-            "10",
-            "--give-up-after",
-            "120",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start monitor.py");
+    let python_monitor = Watched::spawn(
+        lan.command_in(CONTROL, &python())
+            .arg(repo().join("deploy/python/monitor.py"))
+            .args([
+                "--mode",
+                "client",
+                "--connect",
+                &router,
+                "--vehicle-id",
+                "veh2",
+                "--json",
+                "--idle-timeout",
+                "10",
+                "--give-up-after",
+                "120",
+            ]),
+        "monitor.py",
+    );
     // Let the monitors and bridges reach the router before the runs start.
     std::thread::sleep(Duration::from_secs(3));
 
     let cpu_before = cpu_s(router_pid);
     let started = Instant::now();
-    let sims: Vec<Child> = vehicles
+    let sims: Vec<Watched> = vehicles
         .iter()
         .map(|(host, _, processes)| {
             run_sim(
                 &lan,
                 *host,
                 processes,
-                &["--lockstep", "--run", "3", "--out", "trajectory.json"],
+                // Lockstep for identical cycles, paced at the real rate: a
+                // healthy fleet's load, not four sims flooding the router.
+                &[
+                    "--lockstep",
+                    "--paced",
+                    "--run",
+                    "3",
+                    "--out",
+                    "trajectory.json",
+                ],
             )
         })
         .collect();
@@ -287,9 +314,7 @@ fn four_vehicles_through_the_router_lose_nothing_and_a_late_joiner_gets_their_la
 
     let (fleet_cycles, fleet_summary) = finished(fleet, "fleet monitor");
     let (peer_cycles, peer_summary) = finished(peer, "direct monitor");
-    let python_output = python_monitor
-        .wait_with_output()
-        .expect("monitor.py finished");
+    let python_output = python_monitor.output();
     assert!(
         python_output.status.success(),
         "monitor.py: {}",
@@ -586,7 +611,7 @@ fn through_the_router_a_vehicle_publishes_only_under_its_id_and_a_foreign_certif
     );
     sim_succeeded(sim, "vehicle-sim");
     let (cycles, summary) = finished(good, "monitor with the fleet's certificate");
-    let intruder = intruder.wait_with_output().expect("intruder finished");
+    let intruder = intruder.output();
     processes.stop();
     control.stop();
 

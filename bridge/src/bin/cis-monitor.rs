@@ -107,6 +107,25 @@ fn main() -> ExitCode {
 #[error("--vehicle-id '*' follows a fleet; --record and --foxglove-ws draw one vehicle: name it")]
 struct OneVehicleOnly;
 
+/// Opens the session, giving up with `--give-up-after` too: a client
+/// that retries its router for ever (`timeout_ms: -1`, as the shipped
+/// configs) would otherwise block here when the router refuses it (a
+/// foreign certificate) or is not there.
+fn open_within_give_up(args: &Args) -> Result<zenoh::Session, MonitorError> {
+    let (opened, session) = std::sync::mpsc::channel();
+    let (config, connect) = (args.zenoh_config.clone(), args.connect.clone());
+    std::thread::spawn(move || {
+        let _ = opened.send(cis_bridge::open_session(config.as_deref(), &[], &connect));
+    });
+    let session = match args.give_up_after {
+        Some(limit) => session
+            .recv_timeout(Duration::from_secs_f64(limit))
+            .map_err(|_| MonitorError::NothingReceived)?,
+        None => session.recv().map_err(|_| MonitorError::NothingReceived)?,
+    };
+    Ok(session?)
+}
+
 fn run(args: &Args) -> Result<(), MonitorError> {
     let selector = VehicleSelector::parse(&args.vehicle_id)?;
     let fleet = selector == VehicleSelector::Fleet;
@@ -121,7 +140,8 @@ fn run(args: &Args) -> Result<(), MonitorError> {
     if let Some(live) = &live {
         tracing::info!(port = live.port(), "live view listening");
     }
-    let session = cis_bridge::open_session(args.zenoh_config.as_deref(), &[], &args.connect)?;
+    let started = Instant::now();
+    let session = open_within_give_up(args)?;
     if args.raw_json_mirror {
         return Ok(raw_json_mirror(args, &selector, session)?);
     }
@@ -143,7 +163,6 @@ fn run(args: &Args) -> Result<(), MonitorError> {
         VehicleSelector::Fleet => BTreeMap::new(),
     };
     let mut last_sample = None::<Instant>;
-    let started = Instant::now();
     let recorder = args
         .record
         .as_deref()
