@@ -51,23 +51,57 @@ fn iceoryx2_files(dir: &Path, prefix: &str) -> Vec<String> {
         .flatten()
     {
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name.starts_with(prefix) {
+        // Not counted: iceoryx2's global management segment (the node id
+        // counter), one per config and persistent by design.
+        if name.starts_with(prefix) && !name.ends_with(".global_mgmt") {
             files.push(format!("/dev/shm/{name}"));
         }
     }
     files
 }
 
+/// What the cleanup of stale nodes logged in `logs`: nodes and files removed.
+fn stale_removals(logs: &str) -> (usize, usize) {
+    let field = |line: &str, key: &str| -> usize {
+        line.split_whitespace()
+            .find_map(|word| word.strip_prefix(key)?.strip_prefix('='))
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0)
+    };
+    logs.lines()
+        .filter(|line| line.contains(cis_transport::STALE_NODES_LOG))
+        .fold((0, 0), |(nodes, files), line| {
+            (
+                nodes + field(line, "dead_nodes_removed") + field(line, "unfinished_nodes_removed"),
+                files + field(line, "files_removed"),
+            )
+        })
+}
+
+/// What one lockstep run reported.
+struct Run {
+    code: Option<i32>,
+    stdout: String,
+    recoveries: usize,
+    /// Stale nodes and files the three processes' cleanup removed.
+    stale: (usize, usize),
+}
+
 /// One full lockstep run (perception-stub, planner, vehicle-sim) in the
-/// namespace; returns the sim's exit code, its stdout and the recoveries
-/// the three processes logged.
-fn lockstep_run(processes: &mut Processes, run: usize) -> (Option<i32>, String, usize) {
-    processes.spawn("perception", processes.command("perception-stub"));
-    let mut planner = processes.command("planner");
+/// namespace, logging the transport's cleanup of stale nodes.
+fn lockstep_run(processes: &mut Processes, run: usize) -> Run {
+    let command = |binary: &str| {
+        let mut command = processes.command(binary);
+        command.env("RUST_LOG", "warn,cis_transport=info");
+        command
+    };
+    let perception = command("perception-stub");
+    let mut planner = command("planner");
+    let mut sim = command("vehicle-sim");
+    processes.spawn("perception", perception);
     planner.args(["--lockstep", "--audit", "audit.jsonl"]);
     processes.spawn("planner", planner);
-    let output = processes
-        .command("vehicle-sim")
+    let output = sim
         .args(["--lockstep", "--out", "trajectory.json"])
         .args(["--wait-for", "planner,perception-stub"])
         .output()
@@ -75,20 +109,19 @@ fn lockstep_run(processes: &mut Processes, run: usize) -> (Option<i32>, String, 
     processes.stop();
     let logs = processes.read("perception.log") + &processes.read("planner.log");
     let sim_log = String::from_utf8_lossy(&output.stderr).into_owned();
-    let recoveries = (logs.clone() + &sim_log).matches(RECOVERED).count();
+    let all = logs.clone() + &sim_log;
     if output.status.code() != Some(0) {
         eprintln!("run {run} failed:\n{sim_log}\n{logs}");
     }
-    (
-        output.status.code(),
-        String::from_utf8_lossy(&output.stdout).into_owned(),
-        recoveries,
-    )
+    Run {
+        code: output.status.code(),
+        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
+        recoveries: all.matches(RECOVERED).count(),
+        stale: stale_removals(&all),
+    }
 }
 
 #[test]
-#[ignore = "not all dead nodes are cleaned up yet: one run left 17 dead nodes' files \
-            (74 files) after 100 kills; see the README's Not done yet"]
 fn kills_during_start_up_do_not_brick_the_namespace() {
     let mut row = FaultRow::new("crash during start-up (kill 1-30 ms after start)");
     let mut processes = Processes::new("startup-kill");
@@ -110,6 +143,7 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
     let binaries = ["perception-stub", "planner", "vehicle-sim"];
     let started = Instant::now();
     let (mut recoveries, mut default_deaths, mut files_max) = (0, 0, 0);
+    let (mut stale_nodes, mut stale_files) = (0, 0);
     for run in 0..KILLS {
         let binary = binaries[run % binaries.len()];
         let sigterm = run % 2 == 1;
@@ -139,7 +173,12 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
             default_deaths += 1;
         }
 
-        let (code, stdout, recovered) = lockstep_run(&mut processes, run);
+        let Run {
+            code,
+            stdout,
+            recoveries: recovered,
+            stale,
+        } = lockstep_run(&mut processes, run);
         assert_eq!(
             code,
             Some(0),
@@ -149,13 +188,16 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
         );
         assert!(stdout.contains("INSIDE the tube"), "run {run}: {stdout}");
         recoveries += recovered;
+        stale_nodes += stale.0;
+        stale_files += stale.1;
         files_max = files_max.max(iceoryx2_files(&root, &prefix).len());
     }
     let left = iceoryx2_files(&root, &prefix);
     let wall_s = started.elapsed().as_secs_f64();
     println!(
         "{KILLS} kills: every lockstep run after them succeeded; {recoveries} half-made \
-         services recovered; {default_deaths} SIGTERMs killed by default action (before main); \
+         services recovered; {stale_nodes} stale nodes cleaned ({stale_files} files removed) by the \
+         transport's cleanup; {default_deaths} SIGTERMs killed by default action (before main); \
          at most {files_max} iceoryx2 files between runs, {} left; {wall_s:.0} s",
         left.len()
     );
@@ -164,7 +206,8 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
         "{KILLS} kills (SIGKILL and SIGTERM, 1-30 ms after start, the three processes in \
          turn), each followed by a full lockstep run in the same namespace: all {KILLS} \
          succeeded; {recoveries} services a dead creator left half-made were removed and \
-         reopened; {default_deaths} SIGTERMs came before main and killed by default; {} iceoryx2 files \
+         reopened; {stale_nodes} stale nodes that iceoryx2's cleanup leaves were cleaned up; \
+         {default_deaths} SIGTERMs came before main and killed by default; {} iceoryx2 files \
          left",
         left.len()
     );

@@ -11,6 +11,7 @@ pub mod receiver;
 pub mod recovery;
 pub mod sender;
 pub mod services;
+pub mod stale_nodes;
 
 pub use clock::monotonic_ns;
 pub use receiver::Receiver;
@@ -64,18 +65,38 @@ pub fn install_signal_handlers() -> bool {
 
 /// Creates this process's iceoryx2 node. Creation also removes the stale
 /// resources of dead nodes (iceoryx2's `cleanup_dead_nodes_on_creation`),
-/// so a process restarted after `kill -9` finds its services usable.
+/// so a process restarted after `kill -9` finds its services usable; then
+/// [`stale_nodes::remove_stale_nodes`] removes what that cleanup leaves of
+/// processes killed during their start-up, and logs what it removed.
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
     let name = &node_name(name);
     let node_name: NodeName = name
         .as_str()
         .try_into()
         .map_err(|e| TransportError::ipc("node name", name, e))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
-        .map_err(|e| TransportError::ipc("node creation", name, e))
+        .map_err(|e| TransportError::ipc("node creation", name, e))?;
+    // A failed cleanup leaves files behind but does not stop this process.
+    match stale_nodes::remove_stale_nodes(node.config()) {
+        Ok(report) if report.is_empty() => {}
+        Ok(report) => tracing::info!(
+            dead_nodes_removed = report.dead_nodes_removed,
+            dead_nodes_failed = report.dead_nodes_failed,
+            unfinished_nodes_removed = report.unfinished_nodes_removed,
+            unfinished_nodes_kept = report.unfinished_nodes_kept,
+            files_removed = report.files_removed,
+            "{STALE_NODES_LOG}"
+        ),
+        Err(error) => tracing::warn!(%error, "could not look for stale iceoryx2 nodes"),
+    }
+    Ok(node)
 }
+
+/// The message of the log line that counts what [`create_node`]'s cleanup
+/// of stale nodes removed.
+pub const STALE_NODES_LOG: &str = "removed stale iceoryx2 node files";
 
 /// The node name in this run's namespace: `name@namespace`.
 pub fn node_name(name: &str) -> String {
