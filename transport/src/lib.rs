@@ -80,14 +80,18 @@ pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
         .map_err(|e| TransportError::ipc("node creation", name, e))?;
     // A failed cleanup leaves files behind but does not stop this process.
     match stale_nodes::remove_stale_nodes(node.config()) {
-        Ok(report) if report.is_empty() => {}
-        Ok(report) => tracing::info!(
+        Ok(report) if report.is_news() => tracing::info!(
             dead_nodes_removed = report.dead_nodes_removed,
             dead_nodes_failed = report.dead_nodes_failed,
             unfinished_nodes_removed = report.unfinished_nodes_removed,
             unfinished_nodes_kept = report.unfinished_nodes_kept,
             files_removed = report.files_removed,
             "{STALE_NODES_LOG}"
+        ),
+        // Nodes other processes are creating right now: nothing to report.
+        Ok(report) => tracing::debug!(
+            unfinished_nodes_kept = report.unfinished_nodes_kept,
+            "no stale iceoryx2 nodes"
         ),
         Err(error) => tracing::warn!(%error, "could not look for stale iceoryx2 nodes"),
     }

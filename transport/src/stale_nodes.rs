@@ -72,9 +72,10 @@ pub struct StaleNodeReport {
 }
 
 impl StaleNodeReport {
-    /// Whether anything was found.
-    pub fn is_empty(&self) -> bool {
-        *self == Self::default()
+    /// Whether anything was removed, or failed to be: worth a log line.
+    pub fn is_news(&self) -> bool {
+        self.dead_nodes_removed + self.dead_nodes_failed + self.unfinished_nodes_removed > 0
+            || self.files_removed > 0
     }
 }
 
