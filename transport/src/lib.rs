@@ -85,6 +85,7 @@ pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
             dead_nodes_failed = report.dead_nodes_failed,
             unfinished_nodes_removed = report.unfinished_nodes_removed,
             unfinished_nodes_kept = report.unfinished_nodes_kept,
+            orphaned_events_removed = report.orphaned_events_removed,
             files_removed = report.files_removed,
             "{STALE_NODES_LOG}"
         ),

@@ -30,6 +30,13 @@
 //!   process ids cannot be checked (our process id differs from the one
 //!   iceoryx2 puts in ids, as in a PID namespace) such nodes are kept.
 //!
+//! - A **listener's event** outlives a process killed between creating it
+//!   and registering it in its service: iceoryx2 makes the port tag first,
+//!   then the event, and its cleanup of a dead node's ports does not remove
+//!   a listener's event. Its name is the listener's id, again a
+//!   `UniqueSystemId`; we remove it when that process is gone, the id is
+//!   older than the creation timeout and no node of that process is left.
+//!
 //! Node directories are shared by all file prefixes under one root, so a
 //! directory counts as ours only if every file in it and every monitor file
 //! naming its id carries this config's prefix and suffixes.
@@ -46,8 +53,12 @@ use iceoryx2::prelude::*;
 use iceoryx2_bb_posix::clock::Time;
 use iceoryx2_bb_posix::process::Process;
 use iceoryx2_bb_posix::unique_system_id::UniqueSystemId;
+use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
 
 use crate::TransportError;
+
+type Event = <ipc::Service as iceoryx2::service::Service>::Event;
+type EventConfig = <Event as NamedConceptMgmt>::Configuration;
 
 /// The permission bits of a static storage file that was never finalized.
 const UNFINISHED_MODE: u32 = 0o600;
@@ -67,6 +78,8 @@ pub struct StaleNodeReport {
     pub unfinished_nodes_removed: usize,
     /// Never-finished nodes left alone: their creator may still be at work.
     pub unfinished_nodes_kept: usize,
+    /// Listener events of processes that are gone, removed.
+    pub orphaned_events_removed: usize,
     /// Files removed by us (iceoryx2's own removals are not counted).
     pub files_removed: usize,
 }
@@ -74,8 +87,12 @@ pub struct StaleNodeReport {
 impl StaleNodeReport {
     /// Whether anything was removed, or failed to be: worth a log line.
     pub fn is_news(&self) -> bool {
-        self.dead_nodes_removed + self.dead_nodes_failed + self.unfinished_nodes_removed > 0
-            || self.files_removed > 0
+        self.dead_nodes_removed
+            + self.dead_nodes_failed
+            + self.unfinished_nodes_removed
+            + self.orphaned_events_removed
+            + self.files_removed
+            > 0
     }
 }
 
@@ -128,7 +145,40 @@ pub fn remove_stale_nodes(config: &Config) -> Result<StaleNodeReport, TransportE
         report.files_removed += layout.remove_node_files(id);
         report.unfinished_nodes_removed += 1;
     }
+    if pids_checkable {
+        let node_pids = listed.iter().map(|&id| pid_of(id)).collect();
+        report.orphaned_events_removed = remove_orphaned_events(config, &node_pids);
+    }
     Ok(report)
+}
+
+/// Removes the listener events whose creator is gone and has no node left.
+fn remove_orphaned_events(config: &Config, node_pids: &BTreeSet<i32>) -> usize {
+    let events = EventConfig::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.service.event_connection_suffix)
+        .path_hint(config.global.root_path());
+    let Ok(names) = Event::list_cfg(&events) else {
+        return 0;
+    };
+    let timeout = config.global.creation_timeout;
+    names
+        .iter()
+        .filter(|name| {
+            let id = std::str::from_utf8(name.as_bytes()).ok();
+            id.and_then(|id| id.parse::<u128>().ok()).is_some_and(|id| {
+                !node_pids.contains(&pid_of(id)) && !creator_may_be_at_work(id, timeout)
+            })
+        })
+        // SAFETY: the event's process is gone and has no node, so nothing
+        // of iceoryx2 will use or remove it any more.
+        .filter(|name| matches!(unsafe { Event::remove_cfg(name, &events) }, Ok(true)))
+        .count()
+}
+
+/// The process id in a `UniqueSystemId`.
+fn pid_of(id: u128) -> i32 {
+    UniqueSystemId::from(id).pid().value()
 }
 
 fn list(
@@ -152,8 +202,8 @@ fn pids_are_checkable() -> bool {
 /// Whether the process that made node `id` may still be creating it: it
 /// exists (or we may not signal it), or the id is younger than `bound`.
 fn creator_may_be_at_work(id: u128, bound: Duration) -> bool {
+    let pid = pid_of(id);
     let id = UniqueSystemId::from(id);
-    let pid = id.pid().value();
     // SAFETY: signal 0 only checks for existence and permission.
     let exists = pid <= 0
         || unsafe { libc::kill(pid, 0) } == 0

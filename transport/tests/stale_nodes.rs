@@ -22,6 +22,8 @@ use iceoryx2_cal::static_storage::file::{
 };
 
 type Hasher = <ipc::Service as iceoryx2::service::Service>::ServiceNameHasher;
+type Event = <ipc::Service as iceoryx2::service::Service>::Event;
+type EventState = iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
 
 /// Set in a child: what it is to leave behind.
 const ROLE: &str = "CIS_STALE_NODES_ROLE";
@@ -79,8 +81,28 @@ fn locked_storage(config: &Config, id: u128, suffix: &FileName, name: &str) {
     std::mem::forget(locked);
 }
 
+/// A listener's event named by a fresh listener-like id of this process,
+/// never registered in a service, as a process killed right after creating
+/// it leaves it.
+fn unregistered_listener_event(config: &Config) {
+    use iceoryx2_cal::event::ListenerBuilder as _;
+    let events = <Event as iceoryx2_cal::named_concept::NamedConceptMgmt>::Configuration::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.service.event_connection_suffix)
+        .path_hint(config.global.root_path());
+    let name = UniqueSystemId::new().unwrap().value().to_string();
+    let listener = <Event as iceoryx2_cal::event::Event<EventState>>::ListenerBuilder::new(
+        &FileName::new(name.as_bytes()).unwrap(),
+    )
+    .config(&events)
+    .create()
+    .expect("create a listener's event");
+    std::mem::forget(listener);
+}
+
 /// The child's part: `dead` makes a node with a publisher, leaves one
-/// service tag unfinished and kills itself; `creating` leaves the first step
+/// service tag unfinished and a listener's event unregistered, and kills
+/// itself; `creating` leaves the first step
 /// of a node's creation (its details, locked) and waits to be killed.
 fn child(role: &str) {
     setup(
@@ -106,6 +128,7 @@ fn child(role: &str) {
                 &config.global.node.service_tag_suffix,
                 hash.as_str(),
             );
+            unregistered_listener_event(config);
             println!("node-id {id}");
             // SAFETY: kill(2) on ourselves; nothing runs after it.
             unsafe { libc::kill(libc::getpid(), libc::SIGKILL) };
@@ -204,6 +227,8 @@ fn dead_and_unfinished_nodes_go_live_ones_stay() {
             dead_nodes_failed: 0,
             unfinished_nodes_removed: 0,
             unfinished_nodes_kept: 1,
+            // Its id is younger than the creation timeout.
+            orphaned_events_removed: 0,
             files_removed: 1,
         }
     );
@@ -221,19 +246,27 @@ fn dead_and_unfinished_nodes_go_live_ones_stay() {
         files_of(config, own_id)
     );
 
-    // Its creator gone, a node in creation is kept until its id is older
-    // than the creation timeout.
+    // Its creator gone, a node in creation (and the dead child's listener
+    // event) is kept until its id is older than the creation timeout.
     creating.kill().unwrap();
     creating.wait().unwrap();
     let patient = self::config(Duration::from_secs(3600));
     let report = remove_stale_nodes(&patient).unwrap();
-    assert_eq!(report.unfinished_nodes_kept, 1, "{report:?}");
+    assert_eq!(
+        (report.unfinished_nodes_kept, report.orphaned_events_removed),
+        (1, 0),
+        "{report:?}"
+    );
     assert_eq!(files_of(config, creating_id).len(), 1);
     let impatient = self::config(Duration::ZERO);
     let report = remove_stale_nodes(&impatient).unwrap();
     assert_eq!(
-        (report.unfinished_nodes_removed, report.files_removed),
-        (1, 1),
+        (
+            report.unfinished_nodes_removed,
+            report.orphaned_events_removed,
+            report.files_removed
+        ),
+        (1, 1, 1),
         "{report:?}"
     );
     assert!(files_of(config, creating_id).is_empty());
@@ -254,6 +287,13 @@ fn dead_and_unfinished_nodes_go_live_ones_stay() {
         .filter(|path| !path.to_string_lossy().ends_with(".global_mgmt"))
         .collect();
     assert!(shm.is_empty(), "shared memory left: {shm:?}");
+    let sockets: Vec<_> = std::fs::read_dir(&root)
+        .unwrap()
+        .flatten()
+        .map(|entry| entry.file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".event"))
+        .collect();
+    assert!(sockets.is_empty(), "listener sockets left: {sockets:?}");
 }
 
 /// This test's iceoryx2 files, removed when it ends, passed or not.
