@@ -193,6 +193,18 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
         files_max = files_max.max(iceoryx2_files(&root, &prefix).len());
     }
     let left = iceoryx2_files(&root, &prefix);
+    // This run's global management segment outlives it by design; nothing
+    // uses it once the run's processes are gone.
+    for entry in std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with(&prefix) && name.ends_with(".global_mgmt") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
     let wall_s = started.elapsed().as_secs_f64();
     println!(
         "{KILLS} kills: every lockstep run after them succeeded; {recoveries} half-made \
