@@ -47,6 +47,9 @@ pub fn bin_dir() -> PathBuf {
         .clone()
 }
 
+/// How long [`Processes::stop`] waits after SIGTERM before it kills.
+const STOP_GRACE: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// The processes of one run; killed when dropped.
 pub struct Processes {
     children: Vec<(String, Child)>,
@@ -137,7 +140,18 @@ impl Processes {
                 .args(["-TERM", &child.id().to_string()])
                 .status();
         }
-        for (_, child) in &mut self.children {
+        // A SIGTERM can be lost in iceoryx2 0.10's WaitSet (the flag is
+        // checked, then it blocks): a process still running after the grace
+        // period is killed, so a test never hangs on its own clean-up.
+        let deadline = std::time::Instant::now() + STOP_GRACE;
+        for (name, child) in &mut self.children {
+            while matches!(child.try_wait(), Ok(None)) && std::time::Instant::now() < deadline {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            if matches!(child.try_wait(), Ok(None)) {
+                eprintln!("{name} ignored SIGTERM for {STOP_GRACE:?}: killed");
+                let _ = child.kill();
+            }
             let _ = child.wait();
         }
         self.children.clear();
