@@ -1,5 +1,8 @@
-//! Pairs each planning cycle's audit with its plan for a remote subscriber.
-//! The two travel on different keys, which Zenoh does not order against
+//! Pairs each planning cycle's audit with its plan for a remote subscriber,
+//! by a key both carry: the sequence number of the state the cycle planned
+//! from (`PlanMsg::source_state_sequence`, `AuditRecord::state_sequence`;
+//! not the cycle, which in real time is one ahead in the plan). The two
+//! travel on different keys, which Zenoh does not order against
 //! each other (the bridge drains its iceoryx2 services in whatever order
 //! they wake it), so either may come first.
 
@@ -35,7 +38,8 @@ impl<A, C> Default for CyclePairing<A, C> {
 }
 
 impl<A, C> CyclePairing<A, C> {
-    /// A plan of `cycle` arrived: the waiting audit of that cycle, if any, is ready.
+    /// A plan with pairing key `cycle` arrived: the waiting audit with that
+    /// key, if any, is ready.
     pub fn plan(&mut self, cycle: u64, peak_slip_deg: f64) -> Option<Cycle<A, C>> {
         if self.recent_plans.len() == RECENT_PLANS {
             self.recent_plans.pop_front();
@@ -52,8 +56,9 @@ impl<A, C> CyclePairing<A, C> {
         None
     }
 
-    /// An audit of `cycle` arrived: the earlier waiting one (its plan never
-    /// came), then this one if its plan is here; otherwise it waits.
+    /// An audit with pairing key `cycle` arrived: the earlier waiting one
+    /// (its plan never came), then this one if its plan is here; otherwise
+    /// it waits.
     pub fn audit(&mut self, cycle: u64, audit: A, context: C) -> Vec<Cycle<A, C>> {
         let mut ready: Vec<Cycle<A, C>> = self.finish().into_iter().collect();
         match self.recent_plans.iter().rev().find(|(c, _)| *c == cycle) {

@@ -185,18 +185,22 @@ def run(args):
         if topic == "state":
             latest_state = message
         elif topic == "plan":
-            plans[message["cycle"]] = message
-            for old in [c for c in plans if c < message["cycle"] - 4]:
+            # A cycle's plan and audit come from the same state: in real
+            # time the plan's cycle is the next one (the cycle its command
+            # is for), so they pair by the state's sequence, not the cycle.
+            key = message["source_state_sequence"]
+            plans[key] = message
+            for old in [k for k in plans if k < key - 40]:
                 del plans[old]
-            if waiting and waiting[0]["cycle"] == message["cycle"]:
+            if waiting and waiting[0]["state_sequence"] == key:
                 print_cycle(args, waiting[0], message, waiting[1])
                 cycles, waiting = cycles + 1, None
         elif topic == "audit":
             if waiting:  # its plan never came
                 print_cycle(args, waiting[0], None, waiting[1])
                 cycles, waiting = cycles + 1, None
-            if message["cycle"] in plans:
-                print_cycle(args, message, plans[message["cycle"]], latest_state)
+            if message["state_sequence"] in plans:
+                print_cycle(args, message, plans[message["state_sequence"]], latest_state)
                 cycles += 1
             else:
                 waiting = (message, latest_state)

@@ -512,6 +512,32 @@ fn the_router_killed_for_2_s_leaves_the_loop_alone_and_everyone_reconnects() {
     let last_cycle = audit.last().unwrap()["cycle"].as_u64().unwrap();
     assert!(seen.first().is_some_and(|&c| c < 20), "{seen:?}");
     assert_eq!(seen.last(), Some(&last_cycle), "{seen:?}");
+    // Each real-time cycle is shown with its own plan: the plan's `cycle`
+    // is one ahead of its audit's (it names the cycle its command is for),
+    // so pairing them by cycle showed the previous cycle's plan.
+    let mut paired = 0;
+    for line in &cycles {
+        let Some(peak) = line["planned_peak_slip_deg"].as_f64() else {
+            continue;
+        };
+        let local = &audit[line["cycle"].as_u64().unwrap() as usize];
+        if local["kind"] != "plan" {
+            continue;
+        }
+        let decided = local["decision"]["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["side"] == local["decision"]["side"])
+            .unwrap_or_else(|| panic!("the decided candidate: {local}"));
+        assert_eq!(
+            decided["peak_slip_deg"].as_f64(),
+            Some(peak),
+            "the monitor's line shows another cycle's plan: {line}\n{local}"
+        );
+        paired += 1;
+    }
+    assert!(paired >= 10, "only {paired} planned cycles compared");
     let audit_keys = &summary["summary"]["keys"]["audit"];
     let lost = audit_keys["lost"].as_u64().unwrap();
     assert!(lost > 0, "the outage's gap is reported: {audit_keys}");

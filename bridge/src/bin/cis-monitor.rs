@@ -263,7 +263,9 @@ fn handle(
     let decoded = match topic {
         "state" => wire::decode::<StateMsg>(&bytes).map(|m| watch.latest_state = Some(m)),
         "plan" => wire::decode::<PlanMsg>(&bytes).map(|m| {
-            if let Some(cycle) = watch.pairing.plan(m.cycle, m.peak_slip_deg) {
+            // Paired by the state both came from: in real time a plan's
+            // `cycle` is the next one (the cycle its command is for).
+            if let Some(cycle) = watch.pairing.plan(m.source_state_sequence, m.peak_slip_deg) {
                 watch.cycles += 1;
                 printer.cycle(vehicle, &cycle);
             }
@@ -272,7 +274,7 @@ fn handle(
         "audit" => wire::decode::<AuditRecord>(&bytes).map(|audit| {
             to_record = serde_json::to_value(&audit).ok();
             let context = (watch.latest_state, now_ns.saturating_sub(header.stamp_ns));
-            for cycle in watch.pairing.audit(audit.cycle, audit, context) {
+            for cycle in watch.pairing.audit(audit.state_sequence, audit, context) {
                 watch.cycles += 1;
                 printer.cycle(vehicle, &cycle);
             }
