@@ -40,6 +40,7 @@ fn main() {
     let base = PlannerOptions::default();
     if std::env::var_os("CIS_BENCH_DECISION_ONLY").is_some() {
         decision_latency(samples);
+        decision_over_scenarios(samples);
         return;
     }
     scenario_list(&base, samples);
@@ -333,4 +334,197 @@ fn decision_latency(samples: usize) {
             "decision, obstacle {obstacle_m} m, outside + inside in parallel, cap {cap:?}: n={n:<3} median {median:>8.1} ms  p99 {p99:>8.1} ms  ({decided})"
         );
     }
+}
+
+/// A decision's message: the outside and inside candidates of `road`'s
+/// variant (its side ignored), the obstacle `travelled_m` closer.
+fn two_candidates(
+    road: &RoadSpec,
+    travelled_m: f64,
+) -> (cis_core::wire::TubeMsg, cis_core::road::Scenario) {
+    use cis_core::road::LaneChangeSide;
+    use cis_core::wire::{CandidateSide, CandidateTube, Header, ObstacleTrack, TubeMsg};
+    let params = PlannerOptions::default().params;
+    let variant = |side| {
+        generate(
+            &RoadSpec {
+                side,
+                ..road.clone()
+            },
+            &params,
+        )
+        .expect("scenario variant")
+    };
+    let (outside, inside) = (
+        variant(LaneChangeSide::Outside),
+        variant(LaneChangeSide::Inside),
+    );
+    let message = TubeMsg {
+        header: Header {
+            version: cis_core::wire::WIRE_VERSION,
+            sequence: 0,
+            publisher_id: 1,
+            stamp_ns: 0,
+        },
+        tube: outside.tube.clone(),
+        obstacle_present: true,
+        cycle: 0,
+        candidates: vec![
+            CandidateTube {
+                side: CandidateSide::Outside,
+                tube: outside.tube.clone(),
+            },
+            CandidateTube {
+                side: CandidateSide::Inside,
+                tube: inside.tube,
+            },
+        ],
+        obstacle: Some(ObstacleTrack::on_host_lane(
+            &outside.spec,
+            road.obstacle_m,
+            travelled_m,
+            0.0,
+        )),
+    };
+    (message, outside)
+}
+
+/// The decision over issue 15's scenario list: each road of the list with
+/// both neighbouring lanes as candidates, front-only or four-wheel as
+/// listed, under the real-time process's bounds and the decision's cap.
+/// The first cycle's latency (a fresh decider per sample), then one run of
+/// ten cycles with the car moved by the planner's model under each command
+/// (lockstep: a command acts at once), to see when the first verified
+/// steering command comes when the first cycle gives none.
+fn decision_over_scenarios(samples: usize) {
+    use cis_planner::closed_loop::{
+        ControllerConfig, REAL_TIME_BUDGET, REAL_TIME_DEADLINE, REAL_TIME_DECISION_BUDGET,
+    };
+    use cis_planner::decider::{BrakingSettings, Decider};
+    let mut roads: Vec<(String, RoadSpec, bool)> = Vec::new();
+    let mut list = scenarios::feasible();
+    list.push(scenarios::envelope_edge());
+    for scenario in list {
+        let key = |spec: &RoadSpec| (spec.radius_m.map(f64::to_bits), spec.obstacle_m.to_bits());
+        if roads
+            .iter()
+            .any(|(_, r, w)| key(r) == key(&scenario.spec) && *w == scenario.four_wheel)
+        {
+            continue;
+        }
+        let road = match scenario.spec.radius_m {
+            Some(r) => format!("r {r}"),
+            None => "straight".into(),
+        };
+        let steering = if scenario.four_wheel {
+            ", four-wheel"
+        } else {
+            ""
+        };
+        roads.push((
+            format!("{road}, {} m{steering}", scenario.spec.obstacle_m),
+            scenario.spec,
+            scenario.four_wheel,
+        ));
+    }
+    let mut all_ms = Vec::new();
+    for (name, road, four_wheel) in &roads {
+        let config = ControllerConfig {
+            four_wheel: *four_wheel,
+            deadline: Some(REAL_TIME_DEADLINE),
+            time_budget: REAL_TIME_BUDGET,
+            ..ControllerConfig::default()
+        };
+        let new_decider = || {
+            let mut decider =
+                Decider::new(|| config.build(), BrakingSettings::default()).expect("decider");
+            decider.set_decision_time_budget(Some(REAL_TIME_DECISION_BUDGET));
+            decider
+        };
+        let (message, scenario) = two_candidates(road, 0.0);
+        let mut times_ms = Vec::new();
+        let mut first = String::new();
+        for _ in 0..samples {
+            let mut decider = new_decider();
+            let started = Instant::now();
+            let result = decider.cycle(0, &scenario.initial_state, &message);
+            times_ms.push(started.elapsed().as_secs_f64() * 1e3);
+            first = describe(&result.record);
+        }
+        all_ms.extend_from_slice(&times_ms);
+        let later = cycles_to_steer(new_decider(), road, &scenario);
+        let n = times_ms.len();
+        let (median, p99) = (
+            percentile(&mut times_ms, 0.5),
+            percentile(&mut times_ms, 0.99),
+        );
+        println!(
+            "decision over the list, {name:<24} n={n:<3} median {median:>6.1} ms  p99 {p99:>6.1} ms  first: {first}; {later}"
+        );
+    }
+    let n = all_ms.len();
+    let (median, p99) = (percentile(&mut all_ms, 0.5), percentile(&mut all_ms, 0.99));
+    println!("decision over the list, all first cycles      n={n:<3} median {median:>6.1} ms  p99 {p99:>6.1} ms");
+}
+
+/// "steer Outside 2.653 deg (outside converged 7 it, inside ...)".
+fn describe(record: &cis_core::wire::DecisionRecord) -> String {
+    let candidates = record
+        .candidates
+        .iter()
+        .map(|c| {
+            let peak = c
+                .peak_slip_deg
+                .map(|p| format!(" {p:.3} deg"))
+                .unwrap_or_default();
+            format!("{:?} {:?}{peak} {} it", c.side, c.status, c.iterations)
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    format!("{:?} {:?} ({candidates})", record.decision, record.side)
+}
+
+/// Runs ten cycles from the scenario's start, the car moved by the
+/// planner's model under each cycle's command, and says at which cycle
+/// the first verified steering plan came.
+fn cycles_to_steer(
+    mut decider: cis_planner::decider::Decider,
+    road: &RoadSpec,
+    scenario: &cis_core::road::Scenario,
+) -> String {
+    use cis_core::wire::{CommandKind, DecisionKind};
+    let options = PlannerOptions::default();
+    let horizon = options.horizon;
+    // CIS_BENCH_TRACE=1 prints every cycle's command and candidates.
+    let trace = std::env::var_os("CIS_BENCH_TRACE").is_some();
+    let mut state = scenario.initial_state;
+    for cycle in 0..10u64 {
+        let travelled_m = state[cis_core::state::U] * cycle as f64 * horizon.interval_s();
+        let (message, _) = two_candidates(road, travelled_m);
+        let result = decider.cycle(cycle, &state, &message);
+        if trace {
+            println!(
+                "  cycle {cycle}: {:?} {} | {}",
+                result.command.kind,
+                describe(&result.record),
+                result.command.failure.as_deref().unwrap_or("")
+            );
+        }
+        if result.record.decision == DecisionKind::Steer && result.command.kind == CommandKind::Plan
+        {
+            return format!(
+                "first verified steer at cycle {cycle}: {}",
+                describe(&result.record)
+            );
+        }
+        for _ in 0..horizon.steps_per_interval {
+            state = cis_core::rk4::step(
+                &options.params,
+                &state,
+                &result.command.rates,
+                horizon.step_s(),
+            );
+        }
+    }
+    "no verified steer in 10 cycles".into()
 }
