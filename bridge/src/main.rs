@@ -277,6 +277,9 @@ fn run(args: &Args) -> Result<(), Failure> {
         })
         .collect::<Result<Vec<_>, _>>()
         .runtime()?;
+    let _recheck_guard = cis_transport::attach_termination_recheck(&waitset)
+        .map_err(|e| anyhow!("{e}"))
+        .runtime()?;
     tracing::info!(vehicle = %args.vehicle_id, json_mirror = args.json_mirror, allow_remote = ?args.allow_remote, zid = %session.zid(), "bridge forwards cis/* to zenoh");
     let mut failure = None;
     let result = waitset.wait_and_process(|id| {

@@ -275,6 +275,9 @@ fn run(args: &Args) -> Result<(), Failure> {
         .attach_notification(states.listener())
         .map_err(|e| anyhow::anyhow!("waitset attach: {e:?}"))
         .runtime()?;
+    let _recheck_guard = cis_transport::attach_termination_recheck(&waitset)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .runtime()?;
     tracing::info!(
         appears_s,
         edge_jitter_m = jitter.edge_sigma_m,

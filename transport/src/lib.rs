@@ -63,6 +63,28 @@ pub fn install_signal_handlers() -> bool {
     iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
+/// How often a waiting process re-checks for SIGINT and SIGTERM.
+pub const TERMINATION_RECHECK: std::time::Duration = std::time::Duration::from_millis(200);
+
+/// A tick on `waitset` every [`TERMINATION_RECHECK`]. iceoryx2 0.10's
+/// WaitSet checks the termination flag, then blocks: a signal that lands in
+/// between only sets the flag, and a process with no further events would
+/// wait for ever (a planner once ignored a SIGTERM that way). Each tick
+/// ends the wait, and the next one sees the flag. A tick dispatches no
+/// attachment of the caller's, so callbacks that check their attachments
+/// ignore it.
+pub fn attach_termination_recheck(
+    waitset: &iceoryx2::waitset::WaitSet<ipc::Service>,
+) -> Result<iceoryx2::waitset::WaitSetGuard<'_, 'static, ipc::Service>, TransportError> {
+    waitset
+        .attach_interval(TERMINATION_RECHECK)
+        .map_err(|e| TransportError::Ipc {
+            operation: "attach interval",
+            service: "waitset".into(),
+            reason: format!("{e:?}"),
+        })
+}
+
 /// Creates this process's iceoryx2 node. Creation also removes the stale
 /// resources of dead nodes (iceoryx2's `cleanup_dead_nodes_on_creation`),
 /// so a process restarted after `kill -9` finds its services usable; then

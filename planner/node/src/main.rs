@@ -270,6 +270,8 @@ fn run(args: &Args) -> Result<(), Failure> {
         .attach_notification(tubes.listener())
         .map_err(attach_failed)
         .runtime()?;
+    let _recheck_guard =
+        cis_transport::attach_termination_recheck(&waitset).map_err(transport_failure)?;
     audit_file
         .set_len(0)
         .with_context(|| format!("cannot empty {}", args.audit.display()))
