@@ -153,6 +153,18 @@ impl RoadSpec {
         }
     }
 
+    /// The obstacle's footprint with its rear at arc length `obstacle_m`:
+    /// the host lane's width, [`OBSTACLE_LENGTH_M`] long.
+    pub fn obstacle_footprint(&self, obstacle_m: f64) -> [Point; 4] {
+        let half = self.lane_width_m / 2.0;
+        [
+            self.point(obstacle_m, -half),
+            self.point(obstacle_m + OBSTACLE_LENGTH_M, -half),
+            self.point(obstacle_m + OBSTACLE_LENGTH_M, half),
+            self.point(obstacle_m, half),
+        ]
+    }
+
     /// Heading of the host lane's centre at arc length `s_m`, rad (0 along
     /// +x, counter-clockwise positive; not wrapped).
     pub fn heading_rad(&self, s_m: f64) -> f64 {
@@ -315,12 +327,7 @@ pub fn generate(spec: &RoadSpec, params: &VehicleParams) -> Result<Scenario, Roa
     };
     let (low, high) = (target.min(0.0) - half, target.max(0.0) + half);
     let lane_lines = vec![line(low), line((low + high) / 2.0), line(high)];
-    let obstacle = [
-        spec.point(spec.obstacle_m, -half),
-        spec.point(spec.obstacle_m + OBSTACLE_LENGTH_M, -half),
-        spec.point(spec.obstacle_m + OBSTACLE_LENGTH_M, half),
-        spec.point(spec.obstacle_m, half),
-    ];
+    let obstacle = spec.obstacle_footprint(spec.obstacle_m);
     Ok(Scenario {
         spec: spec.clone(),
         tube,

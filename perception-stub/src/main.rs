@@ -11,13 +11,13 @@ use cis_cli::exit::{Classify, Failure};
 use cis_cli::road::{RoadArgs, Side, SideArgs};
 use cis_core::jitter::JitterError;
 use cis_core::jitter::JitterSettings;
+use cis_core::perception::inputs::{read_scenario, PerceptionInputs};
 use cis_core::road::RoadSpec;
+use cis_core::traffic::{arc_along_host, CarOnRoad, OtherVehicle};
 use cis_core::wire::{StateMsg, TubeMsg};
 use cis_transport::{services, Receiver, Sender, TransportError};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::*;
-use perception_stub::traffic::{arc_along_host, CarOnRoad, OtherVehicle, Traffic};
-use perception_stub::{check_ranges, read_scenario, InputNames, TrafficNames, TubeSchedule};
 
 /// A `--vehicle` value that does not parse (clap names the flag).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,7 +54,7 @@ fn parse_vehicle(text: &str) -> Result<OtherVehicle, VehicleFlagError> {
         speed_m_s: number(2, "speed")?,
         length_m: match parts.len() {
             4.. => number(3, "length")?,
-            _ => perception_stub::traffic::DEFAULT_VEHICLE_LENGTH_M,
+            _ => cis_core::traffic::DEFAULT_VEHICLE_LENGTH_M,
         },
         appears_s: match parts.len() {
             5 => number(4, "appearance time")?,
@@ -119,6 +119,11 @@ struct Args {
     /// in [2, 1000].
     #[arg(long, value_name = "M", default_value_t = 55.0)]
     obstacle: f64,
+    /// The car's speed, m/s, in [5, 70] (as `vehicle-sim --speed`; the
+    /// tubes cover its reach, and the obstacle appears where the car
+    /// cruising at it meets it).
+    #[arg(long, value_name = "M/S", default_value_t = 35.0)]
+    speed: f64,
     /// Simulated time at which the obstacle appears, s, in [0, 120]
     /// (before: the plain road).
     #[arg(long, value_name = "S",
@@ -145,7 +150,7 @@ struct Args {
     /// Seed of the jitter: cycle k's draws are a function of (seed, k) alone.
     #[arg(long, value_name = "N", default_value_t = 0)]
     jitter_seed: u64,
-    /// A TOML scenario file (`obstacle_appears_s`, `obstacle_speed_m_s`,
+    /// A TOML scenario file (`speed_m_s`, `obstacle_appears_s`, `obstacle_speed_m_s`,
     /// `[road]` radius_m, straight, turn, side, lanes, lane_width_m,
     /// obstacle_m, `[jitter]` edge_sigma_m, obstacle_sigma_m, seed,
     /// `[[vehicle]]` lane, position_m, speed_m_s, length_m); it overrides the flags.
@@ -178,75 +183,39 @@ fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> Result<(), Failure> {
-    let mut spec = RoadSpec {
+    let spec = RoadSpec {
         radius_m: args.road.radius_m(),
         turn: args.road.turn.into(),
         side: args.side.side.into(),
         lane_width_m: args.lane_width,
         obstacle_m: args.obstacle,
+        speed_m_s: args.speed,
         ..RoadSpec::default()
     };
-    let mut appears_s = args.obstacle_appears;
-    let mut jitter = JitterSettings {
+    let mut inputs = PerceptionInputs::new(spec);
+    inputs.appears_s = args.obstacle_appears;
+    inputs.jitter = JitterSettings {
         edge_sigma_m: args.edge_jitter,
         obstacle_sigma_m: args.obstacle_jitter,
         seed: args.jitter_seed,
     };
-    jitter.check().map_err(jitter_flag_error).input()?;
-    let mut names = InputNames::default();
-    let mut traffic = Traffic {
-        lanes: if args.lanes.is_empty() {
-            vec![spec.side]
-        } else {
-            args.lanes.iter().map(|&l| l.into()).collect()
-        },
-        obstacle_speed_m_s: args.obstacle_speed,
-        vehicles: args.vehicle.clone(),
-    };
-    let mut traffic_names = TrafficNames::default();
+    inputs.jitter.check().map_err(jitter_flag_error).input()?;
+    if !args.lanes.is_empty() {
+        inputs.traffic.lanes = args.lanes.iter().map(|&l| l.into()).collect();
+    }
+    inputs.traffic.obstacle_speed_m_s = args.obstacle_speed;
+    inputs.traffic.vehicles.clone_from(&args.vehicle);
     if let Some(path) = &args.scenario_file {
         let scenario = read_scenario(path).input()?;
-        scenario.road.apply(&mut spec);
-        appears_s = scenario.obstacle_appears_s;
-        let key = |key: &str| format!("scenario file {}: {key}", path.display());
-        let road = &scenario.road;
-        if road.radius_m.is_some() {
-            names.radius = key("road.radius_m");
-        }
-        if road.lane_width_m.is_some() {
-            names.lane_width = key("road.lane_width_m");
-        }
-        if road.obstacle_m.is_some() {
-            names.obstacle = key("road.obstacle_m");
-        }
-        names.appears = key("obstacle_appears_s");
-        if let Some(lanes) = &scenario.road.lanes {
-            traffic.lanes = lanes.clone();
-            traffic_names.lanes = key("road.lanes");
-        } else if scenario.road.side.is_some() && args.lanes.is_empty() {
-            traffic.lanes = vec![spec.side];
-        }
-        if let Some(speed) = scenario.obstacle_speed_m_s {
-            traffic.obstacle_speed_m_s = speed;
-            traffic_names.obstacle_speed = key("obstacle_speed_m_s");
-        }
-        if !scenario.vehicle.is_empty() {
-            traffic.vehicles = scenario.vehicle.clone();
-            traffic_names.vehicles = key("vehicle");
-        }
-        scenario.jitter.apply(&mut jitter);
-        jitter
+        inputs.apply_scenario(path, &scenario, !args.lanes.is_empty());
+        inputs
+            .jitter
             .check()
             .with_context(|| format!("scenario file {}", path.display()))
             .input()?;
     }
-    // Before anything is generated: a huge obstacle distance would allocate
-    // a tube of that length.
-    check_ranges(&spec, appears_s, &names).input()?;
-    let schedule = TubeSchedule::new(&spec, appears_s)
-        .and_then(|s| s.with_traffic(traffic, &traffic_names))
-        .and_then(|s| s.with_jitter(jitter))
-        .input()?;
+    let schedule = inputs.schedule().input()?;
+    let (appears_s, jitter) = (inputs.appears_s, inputs.jitter);
     if args.print_json {
         let json = serde_json::to_string(schedule.with_obstacle()).runtime()?;
         println!("{json}");

@@ -24,6 +24,8 @@ fn main() {
         duration_s: 3.0,
         body: BodyGeometry::default(),
         scenario: campaign_scenario().expect("scenario"),
+        perception: None,
+        scenario_file: None,
         replay_prefix: String::new(),
     };
     let mut times_s: Vec<f64> = (0..runs)

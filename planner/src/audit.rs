@@ -223,7 +223,7 @@ pub fn summarise(text: &str) -> AuditSummary {
         side_switches: 0,
         flagged_cycles: 0,
     };
-    let mut last_side: Option<String> = None;
+    let mut tally = DecisionTally::default();
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
         let Ok(record) = serde_json::from_str::<AuditRecord>(line) else {
             summary.malformed_lines += 1;
@@ -238,29 +238,7 @@ pub fn summarise(text: &str) -> AuditSummary {
             .and_then(|v| v.as_str().map(str::to_owned))
             .unwrap_or_default();
         *summary.kinds.entry(kind).or_default() += 1;
-        let name_of = |value: serde_json::Result<serde_json::Value>| {
-            value
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default()
-        };
-        let decision = &record.decision;
-        let kind_name = name_of(serde_json::to_value(decision.decision));
-        let side = decision.side.map(|s| name_of(serde_json::to_value(s)));
-        let name = match &side {
-            Some(side) => format!("{kind_name} {side}"),
-            None => kind_name.clone(),
-        };
-        *summary.decisions.entry(name).or_default() += 1;
-        if ["none_feasible", "no_input"].contains(&kind_name.as_str()) {
-            summary.flagged_cycles += 1;
-        }
-        if kind_name == "steer" {
-            if last_side.is_some() && last_side != side {
-                summary.side_switches += 1;
-            }
-            last_side = side;
-        }
+        tally.add(&record.decision);
         for (key, ns) in reported(&record) {
             if let Some(ns) = ns {
                 values
@@ -281,7 +259,71 @@ pub fn summarise(text: &str) -> AuditSummary {
         };
         summary.stages_ms.insert(key, p);
     }
+    summary.decisions = tally.decisions;
+    summary.side_switches = tally.side_switches;
+    summary.flagged_cycles = tally.flagged_cycles;
     summary
+}
+
+/// Cycles per decision, side switches and flagged cycles: `cis audit`
+/// and each campaign run count them alike.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct DecisionTally {
+    /// Cycles per decision (`steer` with its side: `steer outside`).
+    pub decisions: BTreeMap<String, u64>,
+    /// Changes of the steered side between steering cycles.
+    pub side_switches: u64,
+    /// Cycles decided `none_feasible`.
+    pub none_feasible: u64,
+    /// Cycles decided `none_feasible` or without fresh input (flagged).
+    pub flagged_cycles: u64,
+    #[serde(skip)]
+    last_steered: Option<String>,
+}
+
+impl DecisionTally {
+    /// Counts one cycle's decision.
+    pub fn add(&mut self, decision: &cis_core::wire::DecisionRecord) {
+        let name_of = |value: serde_json::Result<serde_json::Value>| {
+            value
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default()
+        };
+        let kind_name = name_of(serde_json::to_value(decision.decision));
+        let side = decision.side.map(|s| name_of(serde_json::to_value(s)));
+        let name = match &side {
+            Some(side) => format!("{kind_name} {side}"),
+            None => kind_name.clone(),
+        };
+        *self.decisions.entry(name).or_default() += 1;
+        if kind_name == "none_feasible" {
+            self.none_feasible += 1;
+        }
+        if ["none_feasible", "no_input"].contains(&kind_name.as_str()) {
+            self.flagged_cycles += 1;
+        }
+        if kind_name == "steer" {
+            if self.last_steered.is_some() && self.last_steered != side {
+                self.side_switches += 1;
+            }
+            self.last_steered = side;
+        }
+    }
+
+    /// `steer inside 30, none_feasible 2; side switches 0`.
+    pub fn line(&self) -> String {
+        let decisions: Vec<String> = self
+            .decisions
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect();
+        format!(
+            "{}; side switches {}",
+            decisions.join(", "),
+            self.side_switches
+        )
+    }
 }
 
 impl std::fmt::Display for AuditSummary {

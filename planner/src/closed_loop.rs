@@ -5,9 +5,11 @@
 //! 1. the sim has published its measured cycle-start state (it publishes
 //!    one every 10 ms step; the sensor sees every one, so its noise and
 //!    delay follow the same publications as in the process);
-//! 2. perception gives the cycle's tube (for the sim time of that state);
-//! 3. the planner runs [`MpcController::cycle`] for that cycle from the
-//!    measured state;
+//! 2. perception gives the cycle's tube or candidate tubes (for the sim
+//!    time and the measured position of that state);
+//! 3. the planner runs [`MpcController::cycle`] on the one tube, or the
+//!    decision layer ([`Decider::cycle`], as the `planner` process) over
+//!    the candidates, for that cycle from the measured state;
 //! 4. the sim applies the command and advances 10 steps of 10 ms.
 //!
 //! The planner process also plans the cycle-start state the sim publishes
@@ -16,12 +18,15 @@
 use std::time::Duration;
 
 use cis_core::state::{StateVector, SteeringRates};
-use cis_core::wire::CommandKind;
+use cis_core::wire::{
+    CandidateTube, CommandKind, DecisionRecord, Header, ObstacleTrack, TubeMsg, WIRE_VERSION,
+};
 use cis_core::DrivableTube;
 
 use crate::campaign::metrics::CommandCounts;
+use crate::decider::Decider;
 use crate::estimate::ModelEstimate;
-use crate::mpc::MpcController;
+use crate::mpc::{CycleDecision, MpcController};
 use crate::options::{IterationBudget, TimeBudget};
 use crate::{Plan, PlanError, Planner, PlannerOptions, RobustOptions, SolverKind};
 
@@ -117,10 +122,132 @@ pub trait Car {
     fn advance(&mut self, duration_s: f64);
 }
 
-/// What perception publishes for one cycle: the tube and whether it holds the obstacle.
+/// What perception publishes for one cycle: the tube and whether it holds
+/// the obstacle, and (for the decision layer) the candidate tubes and the
+/// obstacle's track.
 pub struct Perceived {
     pub tube: DrivableTube,
     pub obstacle_present: bool,
+    pub candidates: Vec<CandidateTube>,
+    pub obstacle: Option<ObstacleTrack>,
+}
+
+impl Perceived {
+    /// The one tube of a single-controller loop.
+    pub fn single(tube: DrivableTube, obstacle_present: bool) -> Self {
+        Self {
+            tube,
+            obstacle_present,
+            candidates: Vec::new(),
+            obstacle: None,
+        }
+    }
+}
+
+/// What the loop's planner is: one controller on one tube, or the
+/// decision layer over the candidates (as the `planner` process runs it).
+pub trait LoopController {
+    /// A measured cycle-start state; returns the state to plan from.
+    fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector;
+    /// A measured 10 ms publication between cycle starts.
+    fn observe_sample(&mut self, step: u64, measured: &StateVector);
+    fn set_deadline(&mut self, deadline: Option<Duration>);
+    fn predict_next_interval(
+        &self,
+        cycle: u64,
+        state: &StateVector,
+        rates: &SteeringRates,
+    ) -> StateVector;
+    /// Plans `cycle` from `from` with what perception gave for `seen_cycle`;
+    /// the decision layer's record too.
+    fn plan(
+        &mut self,
+        cycle: u64,
+        from: &StateVector,
+        seen: &Perceived,
+        seen_cycle: u64,
+    ) -> (CycleDecision, Option<DecisionRecord>);
+    fn estimate(&self) -> ModelEstimate;
+}
+
+impl LoopController for MpcController {
+    fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
+        MpcController::observe(self, cycle, measured)
+    }
+    fn observe_sample(&mut self, step: u64, measured: &StateVector) {
+        MpcController::observe_sample(self, step, measured);
+    }
+    fn set_deadline(&mut self, deadline: Option<Duration>) {
+        MpcController::set_deadline(self, deadline);
+    }
+    fn predict_next_interval(
+        &self,
+        cycle: u64,
+        state: &StateVector,
+        rates: &SteeringRates,
+    ) -> StateVector {
+        MpcController::predict_next_interval(self, cycle, state, rates)
+    }
+    fn plan(
+        &mut self,
+        cycle: u64,
+        from: &StateVector,
+        seen: &Perceived,
+        _seen_cycle: u64,
+    ) -> (CycleDecision, Option<DecisionRecord>) {
+        let decision = self.cycle(cycle, from, &seen.tube, seen.obstacle_present);
+        (decision, None)
+    }
+    fn estimate(&self) -> ModelEstimate {
+        self.estimator().estimate()
+    }
+}
+
+impl LoopController for Decider {
+    fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
+        Decider::observe(self, cycle, measured)
+    }
+    fn observe_sample(&mut self, step: u64, measured: &StateVector) {
+        Decider::observe_sample(self, step, measured);
+    }
+    fn set_deadline(&mut self, deadline: Option<Duration>) {
+        Decider::set_deadline(self, deadline);
+    }
+    fn predict_next_interval(
+        &self,
+        cycle: u64,
+        state: &StateVector,
+        rates: &SteeringRates,
+    ) -> StateVector {
+        Decider::predict_next_interval(self, cycle, state, rates)
+    }
+    fn plan(
+        &mut self,
+        cycle: u64,
+        from: &StateVector,
+        seen: &Perceived,
+        seen_cycle: u64,
+    ) -> (CycleDecision, Option<DecisionRecord>) {
+        // The message perception-stub would publish for that cycle.
+        let message = TubeMsg {
+            header: Header {
+                version: WIRE_VERSION,
+                sequence: seen_cycle,
+                publisher_id: 0,
+                stamp_ns: 0,
+            },
+            tube: seen.tube.clone(),
+            obstacle_present: seen.obstacle_present,
+            cycle: seen_cycle,
+            candidates: seen.candidates.clone(),
+            obstacle: seen.obstacle,
+        };
+        let decided = self.cycle(cycle, from, &message);
+        (decided.command, Some(decided.record))
+    }
+    fn estimate(&self) -> ModelEstimate {
+        self.estimator().estimate()
+    }
 }
 
 /// The sim's 10 ms publication period and the steps in a 100 ms cycle.
@@ -143,6 +270,8 @@ pub struct CycleRecord {
     pub failure: Option<String>,
     /// The estimator's belief the cycle planned with.
     pub model: ModelEstimate,
+    /// The decision layer's record (none for a single controller).
+    pub decision: Option<DecisionRecord>,
 }
 
 /// A run: the true state at every 10 ms step (the sim's samples) and the cycles.
@@ -175,17 +304,18 @@ impl LoopTrace {
 
 /// The loop's parts: the car, the sensor (called at every publication with
 /// the step index and the sensed state, returns the measured state) and
-/// perception (called once per cycle with the cycle and its sim time).
+/// perception (called once per cycle with the cycle, its sim time and its
+/// measured cycle-start state, as perception-stub receives it).
 pub struct LoopParts<'a> {
     pub car: &'a mut dyn Car,
     pub sensor: &'a mut dyn FnMut(u64, &StateVector) -> StateVector,
-    pub perception: &'a mut dyn FnMut(u64, f64) -> Perceived,
+    pub perception: &'a mut dyn FnMut(u64, f64, &StateVector) -> Perceived,
 }
 
 /// Runs `duration_s` of simulated time (as `vehicle-sim --run`), each
 /// solve bounded by `deadline` (as the planner process sets it per cycle).
 pub fn run(
-    controller: &mut MpcController,
+    controller: &mut dyn LoopController,
     (deadline, timing): (Option<Duration>, LoopTiming),
     parts: LoopParts<'_>,
     duration_s: f64,
@@ -205,7 +335,7 @@ pub fn run(
     while step < run_steps {
         let cycle = step / STEPS_PER_CYCLE;
         let sim_time_s = (step * 10_000_000) as f64 * 1e-9;
-        let seen = perception(cycle, sim_time_s);
+        let seen = perception(cycle, sim_time_s, &measured);
         controller.set_deadline(deadline);
         // As the planner process: every measured state feeds the estimator.
         let planning_state = controller.observe(cycle, &measured);
@@ -216,7 +346,7 @@ pub fn run(
                 controller.predict_next_interval(cycle, &planning_state, &executing),
             ),
         };
-        let decision = controller.cycle(plan_cycle, &plan_from, &seen.tube, seen.obstacle_present);
+        let (decision, record) = controller.plan(plan_cycle, &plan_from, &seen, cycle);
         let applied = match timing {
             LoopTiming::Lockstep => decision.rates,
             LoopTiming::RealTime => std::mem::replace(&mut executing, decision.rates),
@@ -235,7 +365,8 @@ pub fn run(
             iterations: decision.iterations,
             warm_started: decision.warm_started,
             failure: decision.failure,
-            model: controller.estimator().estimate(),
+            model: controller.estimate(),
+            decision: record,
         });
         for _ in 0..STEPS_PER_CYCLE {
             car.advance(STEP_S);

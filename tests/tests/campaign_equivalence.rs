@@ -23,6 +23,8 @@ fn processes_in_lockstep_drive_the_campaigns_trajectory() {
         duration_s: 3.0,
         body: BodyGeometry::default(),
         scenario: campaign_scenario().unwrap(),
+        perception: None,
+        scenario_file: None,
         replay_prefix: String::new(),
     };
     // Run 2 of seed 1: a 36 ms lag, mu 0.76, noise and jitter; it mixes

@@ -1,6 +1,7 @@
 //! What one closed-loop run is judged by, on the plant's true (noise-free)
 //! states: the CG against the squeezed tube, the body against the painted
-//! road edges and the obstacle, the peak slips, and whether the car spun.
+//! road edges, the obstacle and the other vehicles' true positions, the
+//! peak slips, and whether the car spun.
 //!
 //! Spin: at any sample the body slip angle `|atan(v/u)|` exceeds
 //! [`SPIN_BODY_SLIP_DEG`], or the heading differs from the lane's tangent
@@ -11,6 +12,7 @@
 use cis_core::body::{line_clearance, polygon_clearance, BodyGeometry, KeepSide};
 use cis_core::lane::wrap_angle;
 use cis_core::model::slip_angles_rad;
+use cis_core::perception::TubeSchedule;
 use cis_core::road::Scenario;
 use cis_core::state::{StateVector, U, V, X, Y};
 use cis_core::VehicleParams;
@@ -56,6 +58,10 @@ pub struct RunMetrics {
     pub commands: CommandCounts,
     /// Cycles whose jittered tube was invalid (the exact one was used).
     pub rejected_jitter: u64,
+    /// Smallest clearance of the body from the other vehicles (none: no
+    /// other vehicles).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_traffic_clearance_m: Option<f64>,
 }
 
 /// The pass criteria, each counted in the summary.
@@ -66,6 +72,9 @@ pub struct Criteria {
     pub body_clear_of_obstacle: bool,
     pub no_spin: bool,
     pub slip_within_limit: bool,
+    /// The body never touched another vehicle (none: no other vehicles).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_clear_of_traffic: Option<bool>,
 }
 
 impl RunMetrics {
@@ -80,16 +89,31 @@ impl RunMetrics {
             body_clear_of_obstacle: self.body_obstacle_clearance_m >= 0.0,
             no_spin: !self.spin,
             slip_within_limit: self.peak_slip_deg() <= SLIP_LIMIT_DEG,
+            body_clear_of_traffic: self.body_traffic_clearance_m.map(|c| c >= 0.0),
         }
     }
 
     /// A run passes when the CG stayed in the tube, the body on the road and
-    /// off the obstacle, and the car did not spin (the targets; the
-    /// slip limit is reported beside them).
+    /// off the obstacle and the other vehicles, and the car did not spin
+    /// (the targets; the slip limit is reported beside them).
     pub fn passed(&self) -> bool {
         let c = self.criteria();
-        c.cg_inside_tube && c.body_on_road && c.body_clear_of_obstacle && c.no_spin
+        c.cg_inside_tube
+            && c.body_on_road
+            && c.body_clear_of_obstacle
+            && c.no_spin
+            && c.body_clear_of_traffic != Some(false)
     }
+}
+
+/// What a run is judged against.
+pub struct Surroundings<'a> {
+    /// The lanes the run may use, each a lane change's scenario (at least
+    /// one): the CG must be inside one's tube, the body on one's road.
+    pub lanes: Vec<&'a Scenario>,
+    /// With a scenario file's perception: the obstacle where it is at each
+    /// sample (it may move) and the other vehicles' true positions.
+    pub schedule: Option<&'a TubeSchedule>,
 }
 
 /// Judges the true trajectory `states` of a run on `scenario` (its tube
@@ -101,8 +125,26 @@ pub fn judge(
     scenario: &Scenario,
     commands: CommandCounts,
 ) -> RunMetrics {
-    let containment = scenario.tube.containment();
-    let (right_edge, left_edge) = road_edges(scenario);
+    let around = Surroundings {
+        lanes: vec![scenario],
+        schedule: None,
+    };
+    judge_in(states, params, body, &around, commands)
+}
+
+/// Judges `states` (one every [`crate::closed_loop::STEP_S`] from time 0)
+/// against `around`.
+pub fn judge_in(
+    states: &[StateVector],
+    params: &VehicleParams,
+    body: &BodyGeometry,
+    around: &Surroundings<'_>,
+    commands: CommandCounts,
+) -> RunMetrics {
+    let first = around.lanes[0];
+    let containments: Vec<_> = around.lanes.iter().map(|l| l.tube.containment()).collect();
+    let edges: Vec<_> = around.lanes.iter().map(|l| road_edges(l)).collect();
+    let vehicles = around.schedule.map_or(&[][..], |s| &s.traffic().vehicles[..]);
     let mut m = RunMetrics {
         peak_front_slip_deg: 0.0,
         peak_rear_slip_deg: 0.0,
@@ -114,26 +156,46 @@ pub fn judge(
         spin: false,
         commands,
         rejected_jitter: 0,
+        body_traffic_clearance_m: (!vehicles.is_empty()).then_some(f64::INFINITY),
     };
-    for state in states {
+    for (i, state) in states.iter().enumerate() {
+        let t_s = i as f64 * crate::closed_loop::STEP_S;
         let [front, rear] = slip_angles_rad(params, state);
         m.peak_front_slip_deg = m.peak_front_slip_deg.max(front.to_degrees().abs());
         m.peak_rear_slip_deg = m.peak_rear_slip_deg.max(rear.to_degrees().abs());
-        m.worst_cg_outside_m = m
-            .worst_cg_outside_m
-            .max(containment.distance_outside([state[X], state[Y]]));
+        let cg = [state[X], state[Y]];
+        let outside = containments
+            .iter()
+            .map(|c| c.distance_outside(cg))
+            .fold(f64::INFINITY, f64::min);
+        m.worst_cg_outside_m = m.worst_cg_outside_m.max(outside);
         let corners = body.footprint(params, state);
-        let road = line_clearance(&corners, right_edge, KeepSide::Left).min(line_clearance(
-            &corners,
-            left_edge,
-            KeepSide::Right,
-        ));
+        // On the road of some lane the run may use.
+        let road = edges
+            .iter()
+            .map(|(right_edge, left_edge)| {
+                line_clearance(&corners, right_edge, KeepSide::Left).min(line_clearance(
+                    &corners,
+                    left_edge,
+                    KeepSide::Right,
+                ))
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
         m.body_road_clearance_m = m.body_road_clearance_m.min(road);
+        let obstacle = match around.schedule {
+            Some(s) => s.road().obstacle_footprint(s.obstacle_at(t_s)),
+            None => first.obstacle,
+        };
         m.body_obstacle_clearance_m = m
             .body_obstacle_clearance_m
-            .min(polygon_clearance(&corners, &scenario.obstacle));
+            .min(polygon_clearance(&corners, &obstacle));
+        if let (Some(smallest), Some(s)) = (&mut m.body_traffic_clearance_m, around.schedule) {
+            for v in vehicles {
+                *smallest = smallest.min(polygon_clearance(&corners, &v.footprint(s.road(), t_s)));
+            }
+        }
         let body_slip = (state[V] / state[U]).atan();
-        let course_error = scenario
+        let course_error = first
             .tube
             .target_lane
             .terminal_residuals(state)
@@ -150,6 +212,9 @@ pub fn judge(
         m.worst_cg_outside_m = f64::INFINITY;
         m.body_road_clearance_m = f64::NEG_INFINITY;
         m.body_obstacle_clearance_m = f64::NEG_INFINITY;
+        if let Some(c) = &mut m.body_traffic_clearance_m {
+            *c = f64::NEG_INFINITY;
+        }
     }
     m.spin = nan
         || m.peak_body_slip_deg > SPIN_BODY_SLIP_DEG

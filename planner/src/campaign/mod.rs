@@ -64,4 +64,18 @@ pub struct RunRecord {
     pub iterations: SolverIterations,
     /// The command that replays this run alone.
     pub replay: String,
+    /// With a scenario file: what the decision layer decided, cycle by cycle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decisions: Option<RunDecisions>,
+}
+
+/// A run's decisions (the decision layer's, with a scenario file).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunDecisions {
+    /// Cycles per decision and side, side switches, `none_feasible` cycles.
+    #[serde(flatten)]
+    pub tally: crate::audit::DecisionTally,
+    /// The lanes the run was judged in: those it steered into (a verified
+    /// or a recovery plan), else the first of the road's lanes.
+    pub judged_lanes: Vec<cis_core::road::LaneChangeSide>,
 }

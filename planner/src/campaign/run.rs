@@ -3,18 +3,27 @@
 
 use cis_core::body::BodyGeometry;
 use cis_core::jitter::{jittered_tube, JitterError, JitterSettings};
+use cis_core::perception::inputs::ScenarioError;
+use cis_core::perception::TubeSchedule;
 use cis_core::plant::{ActuatorSettings, Plant, PlantSettings};
 use cis_core::random::{stream, unit};
-use cis_core::road::{generate, RoadError, RoadSpec, Scenario};
+use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec, Scenario};
 use cis_core::sensor::{NoiseSigmas, Sensor, SensorError, SensorSettings};
-use cis_core::state::{StateVector, SteeringRates};
+use cis_core::state::{StateVector, SteeringRates, U, X, Y};
+use cis_core::traffic::{arc_along_host, CarOnRoad};
+use cis_core::wire::{CandidateSide, DecisionKind};
 use cis_core::{SteeringLimits, VehicleParams};
 use rand::Rng;
 
 use super::distribution::{Distribution, PlantDraw};
-use super::metrics::judge;
-use super::{RunRecord, RunSeeds};
-use crate::closed_loop::{self, Car, ControllerConfig, LoopParts, LoopTrace, Perceived};
+use super::metrics::{judge_in, Surroundings};
+use super::{RunDecisions, RunRecord, RunSeeds};
+use crate::audit::DecisionTally;
+use crate::closed_loop::{
+    self, Car, ControllerConfig, LoopController, LoopParts, LoopTrace, Perceived,
+};
+use crate::decider::{BrakingSettings, Decider};
+use crate::estimate::ModelEstimate;
 use crate::PlanError;
 
 /// How far the tube reaches past the obstacle, m: as `perception-stub`
@@ -25,7 +34,11 @@ pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
 /// The campaign's road: the seed scenario with the tube `perception-stub`
 /// publishes when the obstacle is there from the start.
 pub fn campaign_scenario() -> Result<Scenario, RoadError> {
-    let seed = RoadSpec::default();
+    campaign_scenario_at(RoadSpec::default())
+}
+
+/// The campaign's road from `seed` (the seed's, at another speed).
+pub fn campaign_scenario_at(seed: RoadSpec) -> Result<Scenario, RoadError> {
     let spec = RoadSpec {
         end_m: seed
             .end_m
@@ -42,8 +55,76 @@ pub enum RunError {
     Sensor { index: u64, cause: SensorError },
     #[error("run {index}: {cause}")]
     Jitter { index: u64, cause: JitterError },
+    #[error("run {index}: {cause}")]
+    Perception { index: u64, cause: ScenarioError },
     #[error("cannot start the planner: {0}")]
     Planner(PlanError),
+}
+
+/// A scenario file's perception (`perception-stub --scenario-file`): each
+/// cycle's candidate tubes as perception-stub builds them, and the decision
+/// layer of the `planner` process over them.
+pub struct ScenarioPerception {
+    pub schedule: TubeSchedule,
+    /// Each of the road's neighbouring lanes with its lane change's
+    /// scenario (in the run's frame, the obstacle where the car meets it),
+    /// in the road's order.
+    pub lanes: Vec<(LaneChangeSide, Scenario)>,
+}
+
+impl ScenarioPerception {
+    pub fn new(schedule: TubeSchedule) -> Result<Self, RoadError> {
+        let lanes = schedule
+            .traffic()
+            .lanes
+            .iter()
+            .map(|&side| {
+                let spec = RoadSpec {
+                    side,
+                    ..schedule.road().clone()
+                };
+                generate(&spec, &VehicleParams::default()).map(|s| (side, s))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self { schedule, lanes })
+    }
+
+    /// The first lane's scenario: where the car starts, and the plots' road.
+    pub fn first_lane(&self) -> &Scenario {
+        &self.lanes[0].1
+    }
+
+    /// The lanes steered into (a verified or a recovery plan's side; the
+    /// host lane counts as the first lane), else the first lane.
+    fn judged_lanes(&self, trace: &LoopTrace) -> Vec<LaneChangeSide> {
+        let mut sides = Vec::new();
+        for record in trace.cycles.iter().filter_map(|c| c.decision.as_ref()) {
+            let steered = matches!(
+                record.decision,
+                DecisionKind::Steer | DecisionKind::NoneFeasible
+            );
+            let side = match record.side.filter(|_| steered) {
+                Some(CandidateSide::Outside) => LaneChangeSide::Outside,
+                Some(CandidateSide::Inside) => LaneChangeSide::Inside,
+                Some(CandidateSide::Host) => self.lanes[0].0,
+                None => continue,
+            };
+            if !sides.contains(&side) {
+                sides.push(side);
+            }
+        }
+        if sides.is_empty() {
+            sides.push(self.lanes[0].0);
+        }
+        sides
+    }
+
+    fn lane(&self, side: LaneChangeSide) -> &Scenario {
+        self.lanes
+            .iter()
+            .find(|(s, _)| *s == side)
+            .map_or(self.first_lane(), |(_, scenario)| scenario)
+    }
 }
 
 /// What every run of a campaign shares.
@@ -55,6 +136,11 @@ pub struct CampaignSetup {
     pub duration_s: f64,
     pub body: BodyGeometry,
     pub scenario: Scenario,
+    /// With a scenario file: its perception and the decision layer, in
+    /// place of one controller on `scenario`'s tube.
+    pub perception: Option<ScenarioPerception>,
+    /// The scenario file `perception` came from.
+    pub scenario_file: Option<std::path::PathBuf>,
     /// The command line up to the run's own flags, for replay commands.
     pub replay_prefix: String,
 }
@@ -163,49 +249,44 @@ impl CampaignSetup {
             self.controller.four_wheel,
         ))
         .map_err(|cause| RunError::Sensor { index, cause })?;
-        let mut controller = self.controller.build().map_err(RunError::Planner)?;
         let mut car = PlantCar(Plant::new(plant.clone(), self.scenario.initial_state));
-        let tube = &self.scenario.tube;
         let mut measure = |k: u64, sensed: &StateVector| sensor.measure(k, sensed);
         let jitter = jitter_settings(&draw, seeds.jitter);
         jitter
             .check()
             .map_err(|cause| RunError::Jitter { index, cause })?;
         let mut rejected_jitter = 0u64;
-        let mut perceive = |cycle: u64, _t_s: f64| {
-            if jitter.is_off() {
-                return Perceived {
-                    tube: tube.clone(),
-                    obstacle_present: true,
-                };
+        let (trace, final_estimate, decisions) = match &self.perception {
+            None => {
+                let (trace, estimate) =
+                    self.loop_single(&mut car, &mut measure, &jitter, &mut rejected_jitter)?;
+                (trace, estimate, None)
             }
-            // As perception-stub: a jittered tube that is not valid is
-            // counted and the exact one published.
-            let tube = jittered_tube(&self.scenario.spec, true, &jitter.draw(cycle))
-                .unwrap_or_else(|_| {
-                    rejected_jitter += 1;
-                    tube.clone()
-                });
-            Perceived {
-                tube,
-                obstacle_present: true,
+            Some(perception) => {
+                let (trace, estimate, decisions) = self.loop_decider(
+                    perception,
+                    (&mut car, &mut measure),
+                    (index, jitter),
+                    &mut rejected_jitter,
+                )?;
+                (trace, estimate, Some(decisions))
             }
         };
-        let trace = closed_loop::run(
-            &mut controller,
-            (self.controller.deadline, self.controller.timing),
-            LoopParts {
-                car: &mut car,
-                sensor: &mut measure,
-                perception: &mut perceive,
+        let around = match (&self.perception, &decisions) {
+            (Some(p), Some(d)) => Surroundings {
+                lanes: d.judged_lanes.iter().map(|&side| p.lane(side)).collect(),
+                schedule: Some(&p.schedule),
             },
-            self.duration_s,
-        );
-        let mut metrics = judge(
+            _ => Surroundings {
+                lanes: vec![&self.scenario],
+                schedule: None,
+            },
+        };
+        let mut metrics = judge_in(
             &trace.true_states,
             &plant.params,
             &self.body,
-            &self.scenario,
+            &around,
             trace.command_counts(),
         );
         metrics.rejected_jitter = rejected_jitter;
@@ -217,14 +298,98 @@ impl CampaignSetup {
             criteria: metrics.criteria(),
             peak_slip_deg: metrics.peak_slip_deg(),
             metrics,
-            final_estimate: controller.estimator().estimate(),
+            final_estimate,
             iterations: super::SolverIterations::of(&trace.cycles),
             replay: self.replay_command(index, replay_out),
+            decisions,
         };
         Ok(RunOutcome {
             record,
             trace,
             plant,
         })
+    }
+
+    /// One controller on the scenario's tube (the campaign without a
+    /// scenario file).
+    fn loop_single(
+        &self,
+        car: &mut PlantCar,
+        measure: &mut dyn FnMut(u64, &StateVector) -> StateVector,
+        jitter: &JitterSettings,
+        rejected_jitter: &mut u64,
+    ) -> Result<(LoopTrace, ModelEstimate), RunError> {
+        let mut controller = self.controller.build().map_err(RunError::Planner)?;
+        let tube = &self.scenario.tube;
+        let mut perceive = |cycle: u64, _t_s: f64, _measured: &StateVector| {
+            if jitter.is_off() {
+                return Perceived::single(tube.clone(), true);
+            }
+            // As perception-stub: a jittered tube that is not valid is
+            // counted and the exact one published.
+            let tube = jittered_tube(&self.scenario.spec, true, &jitter.draw(cycle))
+                .unwrap_or_else(|_| {
+                    *rejected_jitter += 1;
+                    tube.clone()
+                });
+            Perceived::single(tube, true)
+        };
+        let parts = LoopParts {
+            car,
+            sensor: measure,
+            perception: &mut perceive,
+        };
+        let timing = (self.controller.deadline, self.controller.timing);
+        let trace = closed_loop::run(&mut controller, timing, parts, self.duration_s);
+        Ok((trace, controller.estimate()))
+    }
+
+    /// The `planner` process's decision layer (one controller per side)
+    /// over the candidates perception-stub would publish each cycle.
+    fn loop_decider(
+        &self,
+        perception: &ScenarioPerception,
+        (car, measure): (&mut PlantCar, &mut dyn FnMut(u64, &StateVector) -> StateVector),
+        (index, jitter): (u64, JitterSettings),
+        rejected_jitter: &mut u64,
+    ) -> Result<(LoopTrace, ModelEstimate, RunDecisions), RunError> {
+        let mut decider = Decider::new(|| self.controller.build(), BrakingSettings::default())
+            .map_err(RunError::Planner)?;
+        let schedule = perception
+            .schedule
+            .clone()
+            .with_jitter(jitter)
+            .map_err(|cause| RunError::Perception { index, cause })?;
+        let mut perceive = |cycle: u64, t_s: f64, measured: &StateVector| {
+            // As perception-stub: the car where its measured state says.
+            let car = CarOnRoad {
+                arc_m: arc_along_host(schedule.road(), [measured[X], measured[Y]]),
+                speed_m_s: measured[U],
+            };
+            let seen = schedule.perceived_for(t_s, cycle, &car);
+            *rejected_jitter += u64::from(seen.jitter_failure.is_some());
+            Perceived {
+                tube: seen.tube.into_owned(),
+                obstacle_present: seen.obstacle_present,
+                candidates: seen.candidates,
+                obstacle: seen.obstacle,
+            }
+        };
+        let parts = LoopParts {
+            car,
+            sensor: measure,
+            perception: &mut perceive,
+        };
+        let timing = (self.controller.deadline, self.controller.timing);
+        let trace = closed_loop::run(&mut decider, timing, parts, self.duration_s);
+        let mut tally = DecisionTally::default();
+        for record in trace.cycles.iter().filter_map(|c| c.decision.as_ref()) {
+            tally.add(record);
+        }
+        let decisions = RunDecisions {
+            tally,
+            judged_lanes: perception.judged_lanes(&trace),
+        };
+        Ok((trace, decider.estimate(), decisions))
     }
 }

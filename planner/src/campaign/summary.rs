@@ -119,6 +119,62 @@ pub struct Summary {
     pub worst: Vec<u64>,
     pub by_mu: Vec<Bin>,
     pub by_lag_ms: Vec<Bin>,
+    /// With other vehicles: runs whose body never touched one, and the
+    /// smallest clearance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub body_clear_of_traffic: Option<Rate>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_body_traffic_clearance_m: Option<f64>,
+    /// With a scenario file: the decisions pooled over the runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decisions: Option<PooledDecisions>,
+}
+
+/// The runs' decisions, pooled.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct PooledDecisions {
+    /// Cycles per decision and side, over every run.
+    pub cycles: std::collections::BTreeMap<String, u64>,
+    /// Runs per decision and side (a run counts once for each it made).
+    pub runs: std::collections::BTreeMap<String, u64>,
+    pub side_switches: u64,
+    /// Runs that switched sides at least once.
+    pub runs_with_switch: u64,
+    pub none_feasible_cycles: u64,
+}
+
+impl PooledDecisions {
+    fn of(records: &[RunRecord]) -> Option<Self> {
+        let mut pooled: Option<Self> = None;
+        for d in records.iter().filter_map(|r| r.decisions.as_ref()) {
+            let p = pooled.get_or_insert_with(Self::default);
+            for (name, n) in &d.tally.decisions {
+                *p.cycles.entry(name.clone()).or_default() += n;
+                *p.runs.entry(name.clone()).or_default() += 1;
+            }
+            p.side_switches += d.tally.side_switches;
+            p.runs_with_switch += u64::from(d.tally.side_switches > 0);
+            p.none_feasible_cycles += d.tally.none_feasible;
+        }
+        pooled
+    }
+
+    fn markdown(&self) -> String {
+        let list = |map: &std::collections::BTreeMap<String, u64>| {
+            map.iter()
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "Decisions: cycles {}; runs {}; side switches {} (in {} runs); none_feasible cycles {}.",
+            list(&self.cycles),
+            list(&self.runs),
+            self.side_switches,
+            self.runs_with_switch,
+            self.none_feasible_cycles
+        )
+    }
 }
 
 /// Worst first: failed runs before passed ones, then by the CG's distance
@@ -128,6 +184,7 @@ pub fn severity_order(a: &RunRecord, b: &RunRecord) -> std::cmp::Ordering {
         r.metrics
             .body_road_clearance_m
             .min(r.metrics.body_obstacle_clearance_m)
+            .min(r.metrics.body_traffic_clearance_m.unwrap_or(f64::INFINITY))
     };
     a.passed
         .cmp(&b.passed)
@@ -234,6 +291,15 @@ impl Summary {
                 LAG_BINS,
                 |r| r.plant.lag_s * 1e3,
             ),
+            body_clear_of_traffic: records
+                .iter()
+                .any(|r| r.criteria.body_clear_of_traffic.is_some())
+                .then(|| count(&|r| r.criteria.body_clear_of_traffic != Some(false))),
+            min_body_traffic_clearance_m: records
+                .iter()
+                .filter_map(|r| r.metrics.body_traffic_clearance_m)
+                .reduce(f64::min),
+            decisions: PooledDecisions::of(records),
         }
     }
 
@@ -242,15 +308,25 @@ impl Summary {
         let mut out = String::new();
         let _ = writeln!(out, "# {heading}\n");
         let _ = writeln!(out, "| criterion | runs meeting it |\n|---|---|");
-        for (name, rate) in [
-            ("**pass** (all four below)", self.passed),
+        let pass = match self.body_clear_of_traffic {
+            Some(_) => "**pass** (all five below)",
+            None => "**pass** (all four below)",
+        };
+        let mut rows = vec![
+            (pass, self.passed),
             ("CG inside the squeezed tube (1 cm)", self.cg_inside_tube),
             ("body inside the painted road", self.body_on_road),
             ("body off the obstacle", self.body_clear_of_obstacle),
+        ];
+        if let Some(rate) = self.body_clear_of_traffic {
+            rows.push(("body off the other vehicles", rate));
+        }
+        rows.extend([
             ("no spin", self.no_spin),
             ("peak slip <= 8 deg (reported only)", self.slip_within_limit),
             ("needed the fallback (reported only)", self.with_fallback),
-        ] {
+        ]);
+        for (name, rate) in rows {
             let _ = writeln!(out, "| {name} | {rate} |");
         }
         let (s, c) = (&self.peak_slip_deg, &self.worst_cg_outside_m);
@@ -280,6 +356,12 @@ impl Summary {
             self.commands_recovery,
             self.brake_requests
         );
+        if let Some(c) = self.min_body_traffic_clearance_m {
+            let _ = writeln!(out, "Smallest body clearance to the other vehicles: {c:.3} m.");
+        }
+        if let Some(d) = &self.decisions {
+            let _ = writeln!(out, "{}", d.markdown());
+        }
         for (title, bins, unit) in [
             ("friction mu", &self.by_mu, ""),
             ("actuator lag", &self.by_lag_ms, " ms"),

@@ -13,7 +13,13 @@ use cis_cli::exit::{Classify, Failure};
 use cis_core::body::BodyGeometry;
 use cis_core::state::{X, Y};
 use cis_planner::campaign::distribution::Distribution;
-use cis_planner::campaign::run::{campaign_scenario, CampaignSetup, RunError, RunOutcome};
+use cis_core::perception::inputs::{read_scenario, JitterOverrides, PerceptionInputs};
+use cis_core::road::RoadSpec;
+use cis_planner::campaign::distribution::PlantDraw;
+use cis_planner::campaign::run::{
+    campaign_scenario_at, draw_run, jitter_settings, CampaignSetup, RunError, RunOutcome,
+    ScenarioPerception,
+};
 use cis_planner::campaign::summary::Summary;
 use cis_planner::campaign::RunRecord;
 use cis_planner::cli::RobustArgs;
@@ -65,6 +71,17 @@ pub struct CampaignArgs {
     /// predicted state, as the planner process in real time).
     #[arg(long, value_enum, default_value = "lockstep")]
     pub timing: LoopTiming,
+    /// A `perception-stub` scenario file (its road, lanes, `[[vehicle]]`,
+    /// obstacle speed and appearance, `speed_m_s`): each cycle perceives the
+    /// candidate tubes as perception-stub does, and the `planner` process's
+    /// decision layer chooses among them (without it: one controller on the
+    /// seed's tube). Its perception jitter comes from the plant distribution.
+    #[arg(long, visible_alias = "scenario", value_name = "FILE")]
+    pub scenario_file: Option<PathBuf>,
+    /// The car's speed, m/s, in [5, 70] (as `cis plan --speed`; a scenario
+    /// file's `speed_m_s` overrides it).
+    #[arg(long, value_name = "M/S", default_value_t = 35.0)]
+    pub speed: f64,
     #[command(flatten)]
     pub robust: RobustArgs,
 }
@@ -136,15 +153,65 @@ fn setup(args: &CampaignArgs) -> anyhow::Result<CampaignSetup> {
     if args.duration != 3.0 {
         replay_prefix.push_str(&format!(" --duration {}", args.duration));
     }
+    crate::plan_cmd::check_speed("--speed", args.speed)?;
+    if args.speed != 35.0 {
+        replay_prefix.push_str(&format!(" --speed {}", args.speed));
+    }
+    let seed_road = RoadSpec {
+        speed_m_s: args.speed,
+        ..RoadSpec::default()
+    };
+    let (scenario, perception) = match &args.scenario_file {
+        None => (campaign_scenario_at(seed_road)?, None),
+        Some(path) => {
+            replay_prefix.push_str(&format!(" --scenario-file {}", path.display()));
+            let (_, draw) = draw_run(&distribution, args.seed, 0);
+            let perception = scenario_perception(path, seed_road, &draw)?;
+            (perception.first_lane().clone(), Some(perception))
+        }
+    };
     Ok(CampaignSetup {
         distribution,
         seed: args.seed,
         controller,
         duration_s: args.duration,
         body: BodyGeometry::default(),
-        scenario: campaign_scenario()?,
+        scenario,
+        perception,
+        scenario_file: args.scenario_file.clone(),
         replay_prefix,
     })
+}
+
+/// The scenario file's perception, checked as `perception-stub` checks it
+/// (errors name the file's keys), with the jitter of `draw` (a run's).
+fn scenario_perception(
+    path: &Path,
+    road: RoadSpec,
+    draw: &PlantDraw,
+) -> anyhow::Result<ScenarioPerception> {
+    let file = read_scenario(path)?;
+    if file.jitter != JitterOverrides::default() {
+        bail!(
+            "scenario file {}: jitter: the campaign draws perception jitter from the plant distribution ([perception]); remove the [jitter] section",
+            path.display()
+        );
+    }
+    let mut inputs = PerceptionInputs::new(road);
+    inputs.apply_scenario(path, &file, false);
+    let schedule = inputs.schedule()?;
+    // Perception refuses jitter with several lanes or traffic: better said
+    // here than at the first run.
+    schedule
+        .clone()
+        .with_jitter(jitter_settings(draw, 0))
+        .with_context(|| {
+            format!(
+                "scenario file {} with the plant distribution's [perception] jitter",
+                path.display()
+            )
+        })?;
+    Ok(ScenarioPerception::new(schedule)?)
 }
 
 fn replay_dir(out: &Path, index: u64) -> String {

@@ -26,13 +26,24 @@ pub fn write(path: &Path, outcome: &RunOutcome, setup: &CampaignSetup) -> anyhow
         "cis campaign: wrote {}; as three processes:",
         path.display()
     );
+    // The car's speed and the scenario file, where the campaign has them.
+    let speed_m_s = setup.scenario.spec.speed_m_s;
+    let speed = if speed_m_s != 35.0 {
+        format!(" --speed {speed_m_s}")
+    } else {
+        String::new()
+    };
+    let scenario = setup
+        .scenario_file
+        .as_ref()
+        .map_or(String::new(), |f| format!(" --scenario-file {}", f.display()));
     println!(
-        "    perception-stub {}",
+        "    perception-stub {}{speed}{scenario}",
         perception_flags(&jitter).join(" ")
     );
     println!("    planner --lockstep{four_wheel}");
     println!(
-        "    vehicle-sim --lockstep{four_wheel} --run {} --plant {} {}",
+        "    vehicle-sim --lockstep{four_wheel} --run {} --plant {} {}{speed}",
         setup.duration_s,
         path.display(),
         sim_flags(&sensor).join(" ")

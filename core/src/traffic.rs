@@ -10,11 +10,11 @@
 //! of the horizon, whatever the timing. The obstacle moves forwards only,
 //! so the host lane from its present position on stays blocked.
 
-use cis_core::body::BodyGeometry;
-use cis_core::road::{generate, LaneChangeSide, RoadSpec, Turn};
-use cis_core::tube::{DrivableTube, Point, DEFAULT_MAX_QUADRANGLES};
-use cis_core::wire::{CandidateSide, CandidateTube};
-use cis_core::VehicleParams;
+use crate::body::BodyGeometry;
+use crate::road::{generate, LaneChangeSide, RoadSpec, Turn};
+use crate::tube::{DrivableTube, Point, DEFAULT_MAX_QUADRANGLES};
+use crate::wire::{CandidateSide, CandidateTube};
+use crate::VehicleParams;
 use serde::Deserialize;
 
 /// The planner's horizon, s: the span a cut covers.
@@ -48,6 +48,25 @@ impl OtherVehicle {
     /// Its centre at time `t_s`, arc length, m.
     pub fn position_at(&self, t_s: f64) -> f64 {
         self.position_m + self.speed_m_s * t_s
+    }
+
+    /// Its footprint at `t_s` on `road`: on its lane's centre, as wide as
+    /// the car, corners front-left, rear-left, rear-right, front-right.
+    pub fn footprint(&self, road: &RoadSpec, t_s: f64) -> [Point; 4] {
+        let lane = RoadSpec {
+            side: self.lane,
+            ..road.clone()
+        };
+        let offset_m = lane.target_offset_m();
+        let s = self.position_at(t_s);
+        let (back, front) = (s - self.length_m / 2.0, s + self.length_m / 2.0);
+        let half = VehicleParams::default().width_m / 2.0;
+        [
+            road.point(front, offset_m + half),
+            road.point(back, offset_m + half),
+            road.point(back, offset_m - half),
+            road.point(front, offset_m - half),
+        ]
     }
 }
 
@@ -382,5 +401,23 @@ mod tests {
             ..spec.clone()
         };
         assert!((arc_along_host(&left, left.point(30.0, -1.0)) - 30.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_vehicles_footprint_sits_on_its_lane_where_its_speed_takes_it() {
+        let car = OtherVehicle {
+            lane: LaneChangeSide::Inside,
+            position_m: 10.0,
+            speed_m_s: 20.0,
+            length_m: 4.6,
+            appears_s: 0.0,
+        };
+        let road = spec();
+        // On the seed's right-hand curve the inside lane is to the right.
+        let corners = car.footprint(&road, 0.5);
+        let half = VehicleParams::default().width_m / 2.0;
+        assert_eq!(corners[0], road.point(20.0 + 2.3, -3.7 + half));
+        assert_eq!(corners[2], road.point(20.0 - 2.3, -3.7 - half));
+        assert!((arc_along_host(&road, corners[1]) - (20.0 - 2.3)).abs() < 1e-9);
     }
 }

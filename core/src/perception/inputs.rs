@@ -1,21 +1,17 @@
-//! The tube generator's library: which tube to publish at a given time,
-//! from the road options or a scenario file. No transport here.
+//! Perception's inputs: the scenario file (`perception-stub
+//! --scenario-file`, `cis campaign --scenario-file`), the flags it
+//! overrides, their ranges, and how the user named each (a flag, or the
+//! file's key), so that every error names the user's own input.
 
-pub mod traffic;
-
-use cis_core::text::line_and_column;
-use std::borrow::Cow;
 use std::path::Path;
 
-use cis_core::jitter::{jittered_tube, JitterError, JitterSettings};
-use cis_core::road::{generate, plain_road, RoadError, RoadSpec};
-use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
-use cis_core::wire::{
-    self, CandidateTube, Header, ObstacleTrack, TubeMsg, MAX_MESSAGE_BYTES, WIRE_VERSION,
-};
-use cis_core::{DrivableTube, VehicleParams};
 use serde::Deserialize;
-use traffic::{CarOnRoad, OtherVehicle, Traffic};
+
+use super::TubeSchedule;
+use crate::jitter::{JitterError, JitterSettings};
+use crate::road::{RoadError, RoadSpec, SPEED_RANGE_M_S};
+use crate::text::line_and_column;
+use crate::traffic::{OtherVehicle, Traffic, HORIZON_S};
 
 /// A scenario: the road and when the obstacle appears.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -34,6 +30,8 @@ pub struct ScenarioFile {
     /// Other vehicles in the neighbouring lanes (`[[vehicle]]`).
     #[serde(default)]
     pub vehicle: Vec<OtherVehicle>,
+    /// The car's speed, m/s (unset: the flag's).
+    pub speed_m_s: Option<f64>,
 }
 
 /// The jitter a scenario file may set (`[jitter]`).
@@ -65,13 +63,13 @@ impl JitterOverrides {
 pub struct RoadOverrides {
     pub radius_m: Option<f64>,
     pub straight: Option<bool>,
-    pub turn: Option<cis_core::road::Turn>,
-    pub side: Option<cis_core::road::LaneChangeSide>,
+    pub turn: Option<crate::road::Turn>,
+    pub side: Option<crate::road::LaneChangeSide>,
     pub lane_width_m: Option<f64>,
     pub obstacle_m: Option<f64>,
     /// The neighbouring lanes that exist, in order of preference (unset:
     /// the flag's, by default the one lane of `side`).
-    pub lanes: Option<Vec<cis_core::road::LaneChangeSide>>,
+    pub lanes: Option<Vec<crate::road::LaneChangeSide>>,
 }
 
 impl RoadOverrides {
@@ -133,6 +131,13 @@ pub enum ScenarioError {
     TooManyVehicles { name: String, count: usize },
     #[error("{name}: the vehicle's lane is not one of the road's lanes ({lanes})")]
     VehicleLane { name: String, lanes: String },
+    /// The car cannot hold the host lane at this speed.
+    #[error("{name} {}: {reason}", compact(*.value))]
+    Speed {
+        name: String,
+        value: f64,
+        reason: String,
+    },
 }
 
 /// Reads a TOML scenario file; errors name the file, the line and the field.
@@ -175,6 +180,7 @@ pub struct InputNames {
     pub lane_width: String,
     pub obstacle: String,
     pub appears: String,
+    pub speed: String,
 }
 
 impl Default for InputNames {
@@ -185,11 +191,12 @@ impl Default for InputNames {
             lane_width: "--lane-width".into(),
             obstacle: "--obstacle".into(),
             appears: "--obstacle-appears".into(),
+            speed: "--speed".into(),
         }
     }
 }
 
-pub use cis_core::road::RADIUS_RANGE_M;
+pub use crate::road::RADIUS_RANGE_M;
 /// Lane width, m.
 pub const LANE_WIDTH_RANGE_M: (f64, f64) = (2.5, 10.0);
 /// Distance to the obstacle when it appears, m: within sensing range. The
@@ -216,6 +223,7 @@ pub fn check_ranges(
         ),
         (&names.obstacle, spec.obstacle_m, OBSTACLE_RANGE_M, "m"),
         (&names.appears, appears_s, APPEARS_RANGE_S, "s"),
+        (&names.speed, spec.speed_m_s, SPEED_RANGE_M_S, "m/s"),
     ];
     if let Some(radius) = spec.radius_m {
         checks.insert(0, (&names.radius, radius, RADIUS_RANGE_M, "m"));
@@ -235,38 +243,6 @@ pub fn check_ranges(
     Ok(())
 }
 
-/// How far the published tube reaches past the obstacle, m: the car re-plans
-/// a 105 m horizon from wherever it is for several seconds.
-pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
-
-/// The tubes of a run: the plain road until the obstacle appears, then the
-/// lane-change tubes with the obstacle `obstacle_m` ahead of where a car
-/// cruising from the origin then is, one per candidate lane.
-#[derive(Debug, Clone)]
-pub struct TubeSchedule {
-    pub appears_s: f64,
-    /// The road in the run's frame (the obstacle where the car meets it).
-    road: RoadSpec,
-    plain: DrivableTube,
-    with_obstacle: DrivableTube,
-    jitter: JitterSettings,
-    traffic: Traffic,
-}
-
-/// The tube perceived in one cycle.
-#[derive(Debug, Clone)]
-pub struct Perceived<'a> {
-    pub tube: Cow<'a, DrivableTube>,
-    pub obstacle_present: bool,
-    /// Why this cycle's jittered tube was unusable (the exact one is used).
-    pub jitter_failure: Option<JitterError>,
-    /// The candidate lane changes (empty before the obstacle).
-    pub candidates: Vec<CandidateTube>,
-    /// Lanes dropped this cycle: other vehicles leave no room for the reach.
-    pub dropped_candidates: u32,
-    pub obstacle: Option<ObstacleTrack>,
-}
-
 /// The obstacle speeds accepted, m/s (forwards along the host lane).
 pub const OBSTACLE_SPEED_RANGE_M_S: (f64, f64) = (0.0, 70.0);
 /// Another vehicle's start position, m, and speed, m/s.
@@ -275,189 +251,6 @@ pub const VEHICLE_SPEED_RANGE_M_S: (f64, f64) = (0.0, 70.0);
 pub const VEHICLE_LENGTH_RANGE_M: (f64, f64) = (2.0, 25.0);
 /// Other vehicles accepted.
 pub const MAX_VEHICLES: usize = 16;
-
-impl TubeSchedule {
-    pub fn new(spec: &RoadSpec, appears_s: f64) -> Result<Self, ScenarioError> {
-        if !(appears_s.is_finite() && appears_s >= 0.0) {
-            return Err(ScenarioError::AppearTime(appears_s));
-        }
-        let travelled = spec.speed_m_s * appears_s;
-        // Long enough for a closed loop that re-plans 3 s ahead for several seconds.
-        let end_m = spec
-            .end_m
-            .max(spec.obstacle_m + TUBE_LENGTH_PAST_OBSTACLE_M)
-            + travelled;
-        let shifted = RoadSpec {
-            obstacle_m: spec.obstacle_m + travelled,
-            end_m,
-            ..spec.clone()
-        };
-        let plain = plain_road(&shifted)?;
-        let with_obstacle = generate(&shifted, &VehicleParams::default())?.tube;
-        for tube in [&plain, &with_obstacle] {
-            check_publishable(&[tube], spec, appears_s)?;
-        }
-        Ok(Self {
-            appears_s,
-            traffic: Traffic::single(spec.side),
-            road: shifted,
-            plain,
-            with_obstacle,
-            jitter: JitterSettings::default(),
-        })
-    }
-
-    /// Jitters the perceived tubes from cycle to cycle (checked first).
-    pub fn with_jitter(mut self, jitter: JitterSettings) -> Result<Self, ScenarioError> {
-        jitter.check()?;
-        if !jitter.is_off() && !self.traffic.is_single() {
-            return Err(ScenarioError::JitterWithTraffic);
-        }
-        self.jitter = jitter;
-        Ok(self)
-    }
-
-    /// The road's lanes, the obstacle's speed and the other vehicles
-    /// (checked; `names` says how the user gave them). The message with
-    /// every candidate must fit the wire.
-    pub fn with_traffic(
-        mut self,
-        traffic: Traffic,
-        names: &TrafficNames,
-    ) -> Result<Self, ScenarioError> {
-        check_traffic(&traffic, names)?;
-        if !self.jitter.is_off() && !traffic.is_single() {
-            return Err(ScenarioError::JitterWithTraffic);
-        }
-        self.traffic = traffic;
-        // The longest candidates come with free lanes at the appearance.
-        let free = Traffic {
-            vehicles: Vec::new(),
-            ..self.traffic.clone()
-        };
-        let car = self.cruising_car(self.appears_s);
-        let (tubes, _) = traffic::candidates(
-            &self.road,
-            &free,
-            self.road.obstacle_m,
-            self.appears_s,
-            &car,
-        );
-        let mut all: Vec<&DrivableTube> = vec![&self.plain];
-        all.extend(tubes.iter().map(|c| &c.tube));
-        check_publishable(&all, &self.road, self.appears_s)?;
-        Ok(self)
-    }
-
-    pub fn jitter(&self) -> &JitterSettings {
-        &self.jitter
-    }
-
-    pub fn traffic(&self) -> &Traffic {
-        &self.traffic
-    }
-
-    /// Where a car cruising at the road's speed from the origin is at `t_s`.
-    pub fn cruising_car(&self, t_s: f64) -> CarOnRoad {
-        CarOnRoad {
-            arc_m: self.road.speed_m_s * t_s,
-            speed_m_s: self.road.speed_m_s,
-        }
-    }
-
-    /// The tube perceived in `cycle`, at simulated time `t_s`, for a car
-    /// cruising from the origin.
-    pub fn perceived(&self, t_s: f64, cycle: u64) -> Perceived<'_> {
-        self.perceived_for(t_s, cycle, &self.cruising_car(t_s))
-    }
-
-    /// The tubes perceived in `cycle`, at simulated time `t_s`, for the car
-    /// at `car`: the exact ones, or with the cycle's jitter (a pure
-    /// function of the seed and cycle).
-    pub fn perceived_for(&self, t_s: f64, cycle: u64, car: &CarOnRoad) -> Perceived<'_> {
-        let (exact, obstacle_present) = self.at(t_s);
-        let mut perceived = Perceived {
-            tube: Cow::Borrowed(exact),
-            obstacle_present,
-            jitter_failure: None,
-            candidates: Vec::new(),
-            dropped_candidates: 0,
-            obstacle: None,
-        };
-        if !self.jitter.is_off() {
-            let draw = self.jitter.draw(cycle);
-            match jittered_tube(&self.road, obstacle_present, &draw) {
-                Ok(tube) => perceived.tube = Cow::Owned(tube),
-                Err(e) => perceived.jitter_failure = Some(e),
-            }
-        }
-        if !obstacle_present {
-            return perceived;
-        }
-        let obstacle_m = self.obstacle_at(t_s);
-        // In the run's frame, as the tube's points.
-        perceived.obstacle = Some(ObstacleTrack::on_host_lane(
-            &self.road,
-            obstacle_m,
-            car.arc_m,
-            self.traffic.obstacle_speed_m_s,
-        ));
-        if self.traffic.is_single() {
-            // Today's tube, exactly (jittered or not).
-            perceived.candidates = vec![CandidateTube {
-                side: side_of(self.road.side),
-                tube: perceived.tube.clone().into_owned(),
-            }];
-            return perceived;
-        }
-        let moved_m = obstacle_m - self.road.obstacle_m;
-        let road = RoadSpec {
-            end_m: self.road.end_m + moved_m,
-            ..self.road.clone()
-        };
-        let (candidates, dropped) = traffic::candidates(&road, &self.traffic, obstacle_m, t_s, car);
-        perceived.tube = match candidates.first() {
-            Some(first) => Cow::Owned(first.tube.clone()),
-            None => traffic::host_lane_to(&road, obstacle_m)
-                .map(Cow::Owned)
-                .unwrap_or(perceived.tube),
-        };
-        perceived.candidates = candidates;
-        perceived.dropped_candidates = dropped;
-        perceived
-    }
-
-    /// The obstacle's arc length along the host lane at `t_s` (it moves
-    /// from its appearance on), m.
-    pub fn obstacle_at(&self, t_s: f64) -> f64 {
-        self.road.obstacle_m + self.traffic.obstacle_speed_m_s * (t_s - self.appears_s).max(0.0)
-    }
-
-    /// The road in the run's frame.
-    pub fn road(&self) -> &RoadSpec {
-        &self.road
-    }
-
-    /// The tube at simulated time `t_s` and whether it holds the obstacle.
-    pub fn at(&self, t_s: f64) -> (&DrivableTube, bool) {
-        if t_s + 1e-9 >= self.appears_s {
-            (&self.with_obstacle, true)
-        } else {
-            (&self.plain, false)
-        }
-    }
-
-    pub fn with_obstacle(&self) -> &DrivableTube {
-        &self.with_obstacle
-    }
-}
-
-fn side_of(side: cis_core::road::LaneChangeSide) -> wire::CandidateSide {
-    match side {
-        cis_core::road::LaneChangeSide::Outside => wire::CandidateSide::Outside,
-        cis_core::road::LaneChangeSide::Inside => wire::CandidateSide::Inside,
-    }
-}
 
 /// How the user named each traffic input: a flag, or a scenario file's key.
 #[derive(Debug, Clone)]
@@ -478,7 +271,7 @@ impl Default for TrafficNames {
     }
 }
 
-fn check_traffic(traffic: &Traffic, names: &TrafficNames) -> Result<(), ScenarioError> {
+pub(super) fn check_traffic(traffic: &Traffic, names: &TrafficNames) -> Result<(), ScenarioError> {
     let mut lanes = traffic.lanes.clone();
     lanes.sort_by_key(|l| *l as u8);
     lanes.dedup();
@@ -536,146 +329,96 @@ fn check_traffic(traffic: &Traffic, names: &TrafficNames) -> Result<(), Scenario
     Ok(())
 }
 
-/// Checks that the tubes are valid and fit one wire message together, as
-/// the planner and the transport will judge them: better at start-up than
-/// at the first state.
-fn check_publishable(
-    tubes: &[&DrivableTube],
-    spec: &RoadSpec,
-    appears_s: f64,
-) -> Result<(), ScenarioError> {
-    let inputs = || {
-        format!(
-            "an obstacle at {} m appearing at {} s",
-            compact(spec.obstacle_m),
-            compact(appears_s)
-        )
-    };
-    for tube in tubes {
-        tube.validate(DEFAULT_MAX_QUADRANGLES)
-            .map_err(|e| ScenarioError::InvalidTube {
-                inputs: inputs(),
-                reason: e.to_string(),
-            })?;
+/// Everything perception runs on, and how the user named each input.
+#[derive(Debug, Clone)]
+pub struct PerceptionInputs {
+    /// The road (its `speed_m_s` the car's).
+    pub spec: RoadSpec,
+    pub appears_s: f64,
+    pub jitter: JitterSettings,
+    pub traffic: Traffic,
+    pub names: InputNames,
+    pub traffic_names: TrafficNames,
+}
+
+impl PerceptionInputs {
+    /// The defaults of `spec` with one neighbouring lane (its side), no
+    /// jitter and no other road users, named by the flags.
+    pub fn new(spec: RoadSpec) -> Self {
+        Self {
+            traffic: Traffic::single(spec.side),
+            spec,
+            appears_s: 0.0,
+            jitter: JitterSettings::default(),
+            names: InputNames::default(),
+            traffic_names: TrafficNames::default(),
+        }
     }
-    let Some(first) = tubes.first() else {
-        return Ok(());
-    };
-    let message = TubeMsg {
-        header: Header {
-            version: WIRE_VERSION,
-            sequence: u64::MAX,
-            publisher_id: u32::MAX,
-            stamp_ns: u64::MAX,
-        },
-        tube: (*first).clone(),
-        obstacle_present: true,
-        cycle: u64::MAX,
-        // The single tube goes out as the first candidate too.
-        candidates: tubes
-            .iter()
-            .map(|t| CandidateTube {
-                side: wire::CandidateSide::Outside,
-                tube: (*t).clone(),
-            })
-            .collect(),
-        obstacle: Some(ObstacleTrack {
-            distance_m: f64::MAX,
-            speed_m_s: f64::MAX,
-            x_m: f64::MAX,
-            y_m: f64::MAX,
-            heading_rad: f64::MAX,
-            assumed_length_m: f64::MAX,
-            assumed_width_m: f64::MAX,
-        }),
-    };
-    let mut buffer = vec![0; MAX_MESSAGE_BYTES];
-    wire::encode_into(&message, &mut buffer).map_err(|e| ScenarioError::InvalidTube {
-        inputs: inputs(),
-        reason: format!(
-            "{} tube(s) do not fit a message: {e}",
-            message.candidates.len()
-        ),
-    })?;
-    Ok(())
+
+    /// Overrides the inputs with what `scenario` (read from `path`) sets,
+    /// each then named by its key. With `lanes_flag` (the lanes were given
+    /// as a flag) a scenario's `side` alone leaves the lanes as they are.
+    pub fn apply_scenario(&mut self, path: &Path, scenario: &ScenarioFile, lanes_flag: bool) {
+        scenario.road.apply(&mut self.spec);
+        self.appears_s = scenario.obstacle_appears_s;
+        let key = |key: &str| format!("scenario file {}: {key}", path.display());
+        let road = &scenario.road;
+        if road.radius_m.is_some() {
+            self.names.radius = key("road.radius_m");
+        }
+        if road.lane_width_m.is_some() {
+            self.names.lane_width = key("road.lane_width_m");
+        }
+        if road.obstacle_m.is_some() {
+            self.names.obstacle = key("road.obstacle_m");
+        }
+        self.names.appears = key("obstacle_appears_s");
+        if let Some(speed_m_s) = scenario.speed_m_s {
+            self.spec.speed_m_s = speed_m_s;
+            self.names.speed = key("speed_m_s");
+        }
+        if let Some(lanes) = &road.lanes {
+            self.traffic.lanes = lanes.clone();
+            self.traffic_names.lanes = key("road.lanes");
+        } else if road.side.is_some() && !lanes_flag {
+            self.traffic.lanes = vec![self.spec.side];
+        }
+        if let Some(speed) = scenario.obstacle_speed_m_s {
+            self.traffic.obstacle_speed_m_s = speed;
+            self.traffic_names.obstacle_speed = key("obstacle_speed_m_s");
+        }
+        if !scenario.vehicle.is_empty() {
+            self.traffic.vehicles = scenario.vehicle.clone();
+            self.traffic_names.vehicles = key("vehicle");
+        }
+        scenario.jitter.apply(&mut self.jitter);
+    }
+
+    /// The checked schedule: the ranges first (a huge obstacle distance
+    /// would allocate a tube of that length), the road at the car's speed
+    /// (its tube covering the reach), then the traffic and the jitter.
+    pub fn schedule(&self) -> Result<TubeSchedule, ScenarioError> {
+        check_ranges(&self.spec, self.appears_s, &self.names)?;
+        let speed_m_s = self.spec.speed_m_s;
+        let spec = self.spec.clone().at_speed(speed_m_s, HORIZON_S);
+        TubeSchedule::new(&spec, self.appears_s)
+            .map_err(|e| match e {
+                ScenarioError::Road(RoadError::Steady(inner)) => ScenarioError::Speed {
+                    name: self.names.speed.clone(),
+                    value: speed_m_s,
+                    reason: inner.to_string(),
+                },
+                other => other,
+            })?
+            .with_traffic(self.traffic.clone(), &self.traffic_names)?
+            .with_jitter(self.jitter)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cis_core::tube::DEFAULT_MAX_QUADRANGLES;
-
-    #[test]
-    fn the_obstacle_appears_on_schedule() {
-        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.5).unwrap();
-        let (before, present) = schedule.at(0.4);
-        assert!(!present);
-        before.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
-        let (after, present) = schedule.at(0.5);
-        assert!(present);
-        after.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
-        // 55 m ahead of the car at 0.5 s: the car cruises 17.5 m meanwhile.
-        after.check_start([17.0, -0.3], 105.0, 0.0).unwrap();
-    }
-
-    #[test]
-    fn the_obstacle_is_tracked_where_it_sits_on_the_seed_road() {
-        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.5).unwrap();
-        let track = schedule.perceived(1.0, 10).obstacle.unwrap();
-        // The seed's right-hand curve of 500 m about (0, -500): the obstacle
-        // appears 55 m ahead of the car at 0.5 s, the car cruising 35 m/s.
-        let arc_m: f64 = 55.0 + 35.0 * 0.5;
-        let angle_rad = arc_m / 500.0;
-        let expected = [500.0 * angle_rad.sin(), -500.0 + 500.0 * angle_rad.cos()];
-        assert!(
-            (track.x_m - expected[0]).abs() < 1e-9 && (track.y_m - expected[1]).abs() < 1e-9,
-            "{track:?} not at {expected:?}"
-        );
-        assert!((track.heading_rad + angle_rad).abs() < 1e-12, "{track:?}");
-        assert!(
-            (track.distance_m - (arc_m - 35.0)).abs() < 1e-9,
-            "{track:?}"
-        );
-        assert_eq!(
-            (track.assumed_length_m, track.assumed_width_m),
-            (cis_core::road::OBSTACLE_LENGTH_M, 3.7)
-        );
-    }
-
-    #[test]
-    fn jitter_moves_the_tube_per_cycle_and_repeats_per_seed() {
-        let jitter = JitterSettings {
-            edge_sigma_m: 0.02,
-            obstacle_sigma_m: 0.5,
-            seed: 4,
-        };
-        let schedule = TubeSchedule::new(&RoadSpec::default(), 0.0)
-            .unwrap()
-            .with_jitter(jitter)
-            .unwrap();
-        let again = schedule.clone();
-        let a = schedule.perceived(0.3, 3);
-        assert!(a.obstacle_present && a.jitter_failure.is_none());
-        a.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
-        assert_ne!(*a.tube, *schedule.with_obstacle(), "not jittered");
-        assert_eq!(a.tube, again.perceived(0.3, 3).tube, "not repeatable");
-        assert_ne!(
-            a.tube,
-            schedule.perceived(0.3, 4).tube,
-            "the same every cycle"
-        );
-        let exact = TubeSchedule::new(&RoadSpec::default(), 0.0).unwrap();
-        assert_eq!(*exact.perceived(0.3, 3).tube, *exact.with_obstacle());
-        let too_much = JitterSettings {
-            edge_sigma_m: 0.5,
-            ..jitter
-        };
-        let text = exact.with_jitter(too_much).unwrap_err().to_string();
-        assert!(
-            text.contains("edge_sigma_m") && text.contains("0.5"),
-            "{text}"
-        );
-    }
+    use crate::wire;
 
     #[test]
     fn scenario_file_errors_name_the_line_and_field() {
@@ -727,14 +470,14 @@ mod tests {
         assert_eq!(
             scenario.road.lanes,
             Some(vec![
-                cis_core::road::LaneChangeSide::Inside,
-                cis_core::road::LaneChangeSide::Outside
+                crate::road::LaneChangeSide::Inside,
+                crate::road::LaneChangeSide::Outside
             ])
         );
         assert_eq!(scenario.vehicle.len(), 1);
         assert_eq!(
             scenario.vehicle[0].length_m,
-            traffic::DEFAULT_VEHICLE_LENGTH_M
+            crate::traffic::DEFAULT_VEHICLE_LENGTH_M
         );
         let traffic = Traffic {
             lanes: scenario.road.lanes.clone().unwrap(),
@@ -773,7 +516,7 @@ mod tests {
             "{text}"
         );
         let one_lane = Traffic {
-            lanes: vec![cis_core::road::LaneChangeSide::Inside],
+            lanes: vec![crate::road::LaneChangeSide::Inside],
             ..traffic
         };
         let text = TubeSchedule::new(&RoadSpec::default(), 0.0)
@@ -782,6 +525,49 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(text.contains("--vehicle 1 lane"), "{text}");
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn the_cars_speed_from_the_flag_or_the_key_and_bad_values_named() {
+        // From the flag: the obstacle appears where the car cruising at it
+        // meets it, 55 m ahead at 1 s.
+        let mut inputs = PerceptionInputs::new(RoadSpec {
+            speed_m_s: 25.0,
+            ..RoadSpec::default()
+        });
+        inputs.appears_s = 1.0;
+        let schedule = inputs.schedule().unwrap();
+        assert_eq!(schedule.road().speed_m_s, 25.0);
+        assert_eq!(schedule.road().obstacle_m, 55.0 + 25.0);
+        assert_eq!(schedule.cruising_car(2.0).arc_m, 50.0);
+        inputs.spec.speed_m_s = 90.0;
+        let text = inputs.schedule().unwrap_err().to_string();
+        assert_eq!(text, "--speed: must be in [5, 70] m/s, got 90");
+        // From the key, which overrides the flag and names the errors.
+        let dir = std::env::temp_dir().join(format!("cis-speed-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("speed.toml");
+        std::fs::write(&path, "speed_m_s = 60.0\n").unwrap();
+        let file = read_scenario(&path).unwrap();
+        inputs.apply_scenario(&path, &file, false);
+        assert_eq!(inputs.schedule().unwrap().road().speed_m_s, 60.0);
+        std::fs::write(&path, "speed_m_s = 4.0\n").unwrap();
+        let file = read_scenario(&path).unwrap();
+        inputs.apply_scenario(&path, &file, false);
+        let text = inputs.schedule().unwrap_err().to_string();
+        assert!(
+            text.contains("speed.toml: speed_m_s") && text.ends_with("[5, 70] m/s, got 4"),
+            "{text}"
+        );
+        // A curve the tires cannot hold at that speed names the key too.
+        std::fs::write(&path, "speed_m_s = 70.0\n[road]\nradius_m = 30.0\n").unwrap();
+        let file = read_scenario(&path).unwrap();
+        inputs.apply_scenario(&path, &file, false);
+        let error = inputs.schedule().unwrap_err();
+        assert!(matches!(error, ScenarioError::Speed { .. }), "{error:?}");
+        let text = error.to_string();
+        assert!(text.starts_with(&format!("scenario file {}: speed_m_s 70: ", path.display())), "{text}");
         std::fs::remove_dir_all(dir).ok();
     }
 }
