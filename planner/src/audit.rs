@@ -265,6 +265,15 @@ pub fn summarise(text: &str) -> AuditSummary {
     summary
 }
 
+/// `steer inside 30, steer outside 2`: counts by name.
+pub fn counts_line(counts: &BTreeMap<String, u64>) -> String {
+    counts
+        .iter()
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Cycles per decision, side switches and flagged cycles: `cis audit`
 /// and each campaign run count them alike.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -313,14 +322,9 @@ impl DecisionTally {
 
     /// `steer inside 30, none_feasible 2; side switches 0`.
     pub fn line(&self) -> String {
-        let decisions: Vec<String> = self
-            .decisions
-            .iter()
-            .map(|(k, n)| format!("{k} {n}"))
-            .collect();
         format!(
             "{}; side switches {}",
-            decisions.join(", "),
+            counts_line(&self.decisions),
             self.side_switches
         )
     }
@@ -336,15 +340,10 @@ impl std::fmt::Display for AuditSummary {
         let kinds: Vec<String> = self.kinds.iter().map(|(k, n)| format!("{k} {n}")).collect();
         writeln!(f, "commands: {}", kinds.join(", "))?;
         if !self.decisions.is_empty() {
-            let decisions: Vec<String> = self
-                .decisions
-                .iter()
-                .map(|(k, n)| format!("{k} {n}"))
-                .collect();
             writeln!(
                 f,
                 "decisions: {}; side switches {}; flagged cycles {}",
-                decisions.join(", "),
+                counts_line(&self.decisions),
                 self.side_switches,
                 self.flagged_cycles
             )?;

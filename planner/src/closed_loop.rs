@@ -170,24 +170,34 @@ pub trait LoopController {
     fn estimate(&self) -> ModelEstimate;
 }
 
+/// The calls both planners answer alike: by their own methods of the name.
+macro_rules! forward_loop_calls {
+    ($planner:ty) => {
+        fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
+            <$planner>::observe(self, cycle, measured)
+        }
+        fn observe_sample(&mut self, step: u64, measured: &StateVector) {
+            <$planner>::observe_sample(self, step, measured);
+        }
+        fn set_deadline(&mut self, deadline: Option<Duration>) {
+            <$planner>::set_deadline(self, deadline);
+        }
+        fn predict_next_interval(
+            &self,
+            cycle: u64,
+            state: &StateVector,
+            rates: &SteeringRates,
+        ) -> StateVector {
+            <$planner>::predict_next_interval(self, cycle, state, rates)
+        }
+        fn estimate(&self) -> ModelEstimate {
+            self.estimator().estimate()
+        }
+    };
+}
+
 impl LoopController for MpcController {
-    fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
-        MpcController::observe(self, cycle, measured)
-    }
-    fn observe_sample(&mut self, step: u64, measured: &StateVector) {
-        MpcController::observe_sample(self, step, measured);
-    }
-    fn set_deadline(&mut self, deadline: Option<Duration>) {
-        MpcController::set_deadline(self, deadline);
-    }
-    fn predict_next_interval(
-        &self,
-        cycle: u64,
-        state: &StateVector,
-        rates: &SteeringRates,
-    ) -> StateVector {
-        MpcController::predict_next_interval(self, cycle, state, rates)
-    }
+    forward_loop_calls!(MpcController);
     fn plan(
         &mut self,
         cycle: u64,
@@ -198,29 +208,10 @@ impl LoopController for MpcController {
         let decision = self.cycle(cycle, from, &seen.tube, seen.obstacle_present);
         (decision, None)
     }
-    fn estimate(&self) -> ModelEstimate {
-        self.estimator().estimate()
-    }
 }
 
 impl LoopController for Decider {
-    fn observe(&mut self, cycle: u64, measured: &StateVector) -> StateVector {
-        Decider::observe(self, cycle, measured)
-    }
-    fn observe_sample(&mut self, step: u64, measured: &StateVector) {
-        Decider::observe_sample(self, step, measured);
-    }
-    fn set_deadline(&mut self, deadline: Option<Duration>) {
-        Decider::set_deadline(self, deadline);
-    }
-    fn predict_next_interval(
-        &self,
-        cycle: u64,
-        state: &StateVector,
-        rates: &SteeringRates,
-    ) -> StateVector {
-        Decider::predict_next_interval(self, cycle, state, rates)
-    }
+    forward_loop_calls!(Decider);
     fn plan(
         &mut self,
         cycle: u64,
@@ -244,9 +235,6 @@ impl LoopController for Decider {
         };
         let decided = self.cycle(cycle, from, &message);
         (decided.command, Some(decided.record))
-    }
-    fn estimate(&self) -> ModelEstimate {
-        self.estimator().estimate()
     }
 }
 

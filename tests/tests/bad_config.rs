@@ -116,6 +116,7 @@ fn out_of_range_road_inputs_are_refused_naming_the_users_input() {
     let late = write("late.toml", "obstacle_appears_s = 1e300\n");
     let flat = write("flat.toml", "[road]\nradius_m = 1e308\n");
     let far = write("far.toml", "[road]\nobstacle_m = 1e9\n");
+    let crawl = write("crawl.toml", "speed_m_s = 1.0\n");
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         // Bounded before anything is allocated (it used to allocate GBs).
         (vec!["--obstacle", "1e9"], vec!["--obstacle", "1e9"]),
@@ -139,6 +140,11 @@ fn out_of_range_road_inputs_are_refused_naming_the_users_input() {
         (
             vec!["--scenario-file", &far],
             vec!["road.obstacle_m", "1e9"],
+        ),
+        (vec!["--speed", "90"], vec!["--speed", "[5, 70] m/s", "90"]),
+        (
+            vec!["--scenario-file", &crawl],
+            vec!["speed_m_s", "[5, 70] m/s", "got 1"],
         ),
     ];
     let mut lines = Vec::new();

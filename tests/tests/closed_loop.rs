@@ -167,6 +167,29 @@ fn the_manoeuvre_starts_when_the_obstacle_appears() {
         &["--lockstep"],
         &["--lockstep", "--run", "3.5"],
     );
+    assert_starts_at_the_appearance(&run);
+}
+
+/// perception-stub and the sim at the same speed, not the seed's: the late
+/// obstacle appears 40 m ahead of the car at that speed (at 55 m braking
+/// alone would do at 25 m/s), and the change stays inside the tube.
+#[test]
+fn at_25_m_s_the_manoeuvre_starts_when_the_obstacle_appears() {
+    let run = closed_loop(
+        "speed-25",
+        &["--speed", "25", "--obstacle", "40", "--obstacle-appears", "0.5"],
+        &["--lockstep"],
+        &["--lockstep", "--run", "3.5", "--speed", "25"],
+    );
+    assert_starts_at_the_appearance(&run);
+    assert_eq!(run.trajectory["inside_tube"], true, "{}", run.sim_stdout);
+    let first = &run.trajectory["trajectory"][0];
+    assert_eq!(first[4], 25.0, "u at the start: {first}");
+}
+
+/// Cruise for the five cycles before the obstacle appears (0.5 s), then a
+/// verified plan every cycle.
+fn assert_starts_at_the_appearance(run: &cis_tests::Outcome) {
     assert_eq!(run.sim_exit, Some(0), "{}", run.sim_stdout);
     let kinds: Vec<&str> = run
         .audit

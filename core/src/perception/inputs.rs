@@ -567,7 +567,10 @@ mod tests {
         let error = inputs.schedule().unwrap_err();
         assert!(matches!(error, ScenarioError::Speed { .. }), "{error:?}");
         let text = error.to_string();
-        assert!(text.starts_with(&format!("scenario file {}: speed_m_s 70: ", path.display())), "{text}");
+        assert!(
+            text.starts_with(&format!("scenario file {}: speed_m_s 70: ", path.display())),
+            "{text}"
+        );
         std::fs::remove_dir_all(dir).ok();
     }
 }

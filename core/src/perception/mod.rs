@@ -49,7 +49,6 @@ pub struct Perceived<'a> {
     pub obstacle: Option<ObstacleTrack>,
 }
 
-
 impl TubeSchedule {
     pub fn new(spec: &RoadSpec, appears_s: f64) -> Result<Self, ScenarioError> {
         if !(appears_s.is_finite() && appears_s >= 0.0) {

@@ -144,7 +144,9 @@ pub fn judge_in(
     let first = around.lanes[0];
     let containments: Vec<_> = around.lanes.iter().map(|l| l.tube.containment()).collect();
     let edges: Vec<_> = around.lanes.iter().map(|l| road_edges(l)).collect();
-    let vehicles = around.schedule.map_or(&[][..], |s| &s.traffic().vehicles[..]);
+    let vehicles = around
+        .schedule
+        .map_or(&[][..], |s| &s.traffic().vehicles[..]);
     let mut m = RunMetrics {
         peak_front_slip_deg: 0.0,
         peak_rear_slip_deg: 0.0,

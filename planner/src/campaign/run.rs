@@ -310,6 +310,24 @@ impl CampaignSetup {
         })
     }
 
+    /// Runs the loop of `controller` for the run's duration, with the
+    /// planner process's deadline and timing.
+    fn close_loop(
+        &self,
+        controller: &mut dyn LoopController,
+        car: &mut PlantCar,
+        sensor: &mut dyn FnMut(u64, &StateVector) -> StateVector,
+        perception: &mut dyn FnMut(u64, f64, &StateVector) -> Perceived,
+    ) -> LoopTrace {
+        let timing = (self.controller.deadline, self.controller.timing);
+        let parts = LoopParts {
+            car,
+            sensor,
+            perception,
+        };
+        closed_loop::run(controller, timing, parts, self.duration_s)
+    }
+
     /// One controller on the scenario's tube (the campaign without a
     /// scenario file).
     fn loop_single(
@@ -334,13 +352,7 @@ impl CampaignSetup {
                 });
             Perceived::single(tube, true)
         };
-        let parts = LoopParts {
-            car,
-            sensor: measure,
-            perception: &mut perceive,
-        };
-        let timing = (self.controller.deadline, self.controller.timing);
-        let trace = closed_loop::run(&mut controller, timing, parts, self.duration_s);
+        let trace = self.close_loop(&mut controller, car, measure, &mut perceive);
         Ok((trace, controller.estimate()))
     }
 
@@ -349,7 +361,10 @@ impl CampaignSetup {
     fn loop_decider(
         &self,
         perception: &ScenarioPerception,
-        (car, measure): (&mut PlantCar, &mut dyn FnMut(u64, &StateVector) -> StateVector),
+        (car, measure): (
+            &mut PlantCar,
+            &mut dyn FnMut(u64, &StateVector) -> StateVector,
+        ),
         (index, jitter): (u64, JitterSettings),
         rejected_jitter: &mut u64,
     ) -> Result<(LoopTrace, ModelEstimate, RunDecisions), RunError> {
@@ -375,13 +390,7 @@ impl CampaignSetup {
                 obstacle: seen.obstacle,
             }
         };
-        let parts = LoopParts {
-            car,
-            sensor: measure,
-            perception: &mut perceive,
-        };
-        let timing = (self.controller.deadline, self.controller.timing);
-        let trace = closed_loop::run(&mut decider, timing, parts, self.duration_s);
+        let trace = self.close_loop(&mut decider, car, measure, &mut perceive);
         let mut tally = DecisionTally::default();
         for record in trace.cycles.iter().filter_map(|c| c.decision.as_ref()) {
             tally.add(record);

@@ -160,12 +160,7 @@ impl PooledDecisions {
     }
 
     fn markdown(&self) -> String {
-        let list = |map: &std::collections::BTreeMap<String, u64>| {
-            map.iter()
-                .map(|(k, n)| format!("{k} {n}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
+        let list = crate::audit::counts_line;
         format!(
             "Decisions: cycles {}; runs {}; side switches {} (in {} runs); none_feasible cycles {}.",
             list(&self.cycles),
@@ -357,7 +352,10 @@ impl Summary {
             self.brake_requests
         );
         if let Some(c) = self.min_body_traffic_clearance_m {
-            let _ = writeln!(out, "Smallest body clearance to the other vehicles: {c:.3} m.");
+            let _ = writeln!(
+                out,
+                "Smallest body clearance to the other vehicles: {c:.3} m."
+            );
         }
         if let Some(d) = &self.decisions {
             let _ = writeln!(out, "{}", d.markdown());

@@ -11,10 +11,10 @@ use std::time::Duration;
 use anyhow::{anyhow, bail, Context};
 use cis_cli::exit::{Classify, Failure};
 use cis_core::body::BodyGeometry;
-use cis_core::state::{X, Y};
-use cis_planner::campaign::distribution::Distribution;
 use cis_core::perception::inputs::{read_scenario, JitterOverrides, PerceptionInputs};
 use cis_core::road::RoadSpec;
+use cis_core::state::{X, Y};
+use cis_planner::campaign::distribution::Distribution;
 use cis_planner::campaign::distribution::PlantDraw;
 use cis_planner::campaign::run::{
     campaign_scenario_at, draw_run, jitter_settings, CampaignSetup, RunError, RunOutcome,

@@ -33,10 +33,9 @@ pub fn write(path: &Path, outcome: &RunOutcome, setup: &CampaignSetup) -> anyhow
     } else {
         String::new()
     };
-    let scenario = setup
-        .scenario_file
-        .as_ref()
-        .map_or(String::new(), |f| format!(" --scenario-file {}", f.display()));
+    let scenario = setup.scenario_file.as_ref().map_or(String::new(), |f| {
+        format!(" --scenario-file {}", f.display())
+    });
     println!(
         "    perception-stub {}{speed}{scenario}",
         perception_flags(&jitter).join(" ")

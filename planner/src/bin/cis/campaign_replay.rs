@@ -53,6 +53,7 @@ pub fn replay(
                 "rates_rad_s": c.rates,
                 "measured": c.measured,
                 "model": c.model,
+                "decision": c.decision,
             })
         })
         .collect();
@@ -89,6 +90,17 @@ pub fn replay(
         m.commands.recovery,
         m.commands.brake_requests,
     );
+    if let Some(d) = &record.decisions {
+        let clearance = m.body_traffic_clearance_m.map_or(String::new(), |c| {
+            format!("; body clearance to the other vehicles {c:.3} m")
+        });
+        println!(
+            "cis campaign: decisions {}; none_feasible cycles {}; judged in {:?}{clearance}",
+            d.tally.line(),
+            d.tally.none_feasible,
+            d.judged_lanes
+        );
+    }
     println!(
         "cis campaign: plant {}",
         serde_json::to_string(&record.plant)?

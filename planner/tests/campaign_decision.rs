@@ -1,0 +1,154 @@
+//! `cis campaign --scenario-file`: the decision layer over perception's
+//! candidate tubes, judged against the other vehicles' true positions; and
+//! without a scenario file, the campaign exactly as before.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn out_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "cis-campaign-decision-{name}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn campaign(args: &[&str], out: &Path) -> Output {
+    // From the repository, as the replay commands name its files.
+    Command::new(env!("CARGO_BIN_EXE_cis"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .arg("campaign")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+fn say(output: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    )
+}
+
+/// runs.jsonl with the output directory written as `OUT`.
+fn runs(out: &Path) -> String {
+    std::fs::read_to_string(out.join("runs.jsonl"))
+        .unwrap()
+        .replace(&out.display().to_string(), "OUT")
+}
+
+fn lines(text: &str) -> Vec<Value> {
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_car_alongside_outside_sends_every_run_inside_clear_of_it() {
+    let base = [
+        "--runs",
+        "3",
+        "--seed",
+        "2",
+        "--plant-distribution",
+        "deploy/campaign/d0.toml",
+        "--scenario-file",
+        "deploy/campaign/scenarios/car-alongside-outside.toml",
+    ];
+    let out = out_dir("alongside");
+    let output = campaign(&[&base[..], &["--jobs", "2"]].concat(), &out);
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let text = runs(&out);
+    let records = lines(&text);
+    assert_eq!(records.len(), 3);
+    for r in &records {
+        let decisions = &r["decisions"];
+        let cycles = decisions["decisions"].as_object().unwrap();
+        assert_eq!(cycles.keys().collect::<Vec<_>>(), ["steer inside"], "{r}");
+        assert_eq!(cycles["steer inside"], 30, "every cycle of 3 s: {r}");
+        assert_eq!(decisions["side_switches"], 0);
+        assert_eq!(decisions["none_feasible"], 0);
+        assert_eq!(decisions["judged_lanes"], serde_json::json!(["inside"]));
+        let clearance = r["metrics"]["body_traffic_clearance_m"].as_f64().unwrap();
+        assert!(clearance > 0.0, "{r}");
+        assert_eq!(r["criteria"]["body_clear_of_traffic"], true);
+        assert_eq!(r["passed"], true, "{r}");
+        assert!(r["replay"].as_str().unwrap().contains("--scenario-file"));
+    }
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["decisions"]["runs"]["steer inside"], 3);
+    assert!(summary["min_body_traffic_clearance_m"].as_f64().unwrap() > 0.0);
+    let markdown = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        markdown.contains("body off the other vehicles | 3/3"),
+        "{markdown}"
+    );
+
+    // Run K is the same whatever thread ran it, and replayed alone.
+    let serial = out_dir("alongside-serial");
+    let output = campaign(&[&base[..], &["--jobs", "1"]].concat(), &serial);
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    assert_eq!(runs(&serial), text);
+    let replay = out_dir("alongside-replay");
+    let output = campaign(&[&base[..], &["--only-run", "1"]].concat(), &replay);
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let alone: Value =
+        serde_json::from_str(&std::fs::read_to_string(replay.join("run-1.json")).unwrap()).unwrap();
+    let (mut alone, mut in_campaign) = (alone["record"].clone(), records[1].clone());
+    for r in [&mut alone, &mut in_campaign] {
+        r.as_object_mut().unwrap().remove("replay");
+    }
+    assert_eq!(alone, in_campaign);
+    let cycles = alone_cycles(&replay);
+    assert!(cycles.iter().all(|c| c["decision"]["side"] == "inside"));
+    for dir in [out, serial, replay] {
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
+
+fn alone_cycles(dir: &Path) -> Vec<Value> {
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run-1.json")).unwrap()).unwrap();
+    report["cycles"].as_array().unwrap().clone()
+}
+
+/// The same four D1 runs (noise, jitter, lag) as `main`'s binary at
+/// d246708 wrote them, before the decision layer came to the campaign.
+/// A change of the solver or the controller changes these figures too:
+/// then regenerate them with that commit's binary (`--runs 4 --jobs 2
+/// --seed 3 --plant-distribution deploy/campaign/d1.toml`, the output
+/// directory replaced by `OUT`) and this check holds for the new code.
+#[test]
+fn without_a_scenario_file_the_campaign_is_unchanged() {
+    let out = out_dir("unchanged");
+    let output = campaign(
+        &[
+            "--runs",
+            "4",
+            "--jobs",
+            "2",
+            "--seed",
+            "3",
+            "--plant-distribution",
+            "deploy/campaign/d1.toml",
+        ],
+        &out,
+    );
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let before =
+        std::fs::read_to_string(data.join("campaign-d1-seed3-main-d246708.runs.jsonl")).unwrap();
+    assert_eq!(runs(&out), before, "runs.jsonl differs from main's");
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let summary_before =
+        std::fs::read_to_string(data.join("campaign-d1-seed3-main-d246708.summary.json")).unwrap();
+    assert_eq!(summary, summary_before, "summary.json differs from main's");
+    std::fs::remove_dir_all(out).ok();
+}
