@@ -177,7 +177,14 @@ fn the_manoeuvre_starts_when_the_obstacle_appears() {
 fn at_25_m_s_the_manoeuvre_starts_when_the_obstacle_appears() {
     let run = closed_loop(
         "speed-25",
-        &["--speed", "25", "--obstacle", "40", "--obstacle-appears", "0.5"],
+        &[
+            "--speed",
+            "25",
+            "--obstacle",
+            "40",
+            "--obstacle-appears",
+            "0.5",
+        ],
         &["--lockstep"],
         &["--lockstep", "--run", "3.5", "--speed", "25"],
     );

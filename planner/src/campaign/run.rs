@@ -218,6 +218,9 @@ pub fn jitter_settings(draw: &PlantDraw, seed: u64) -> JitterSettings {
 
 struct PlantCar(Plant);
 
+/// The run's sensor: the publication's step and the sensed state, measured.
+type Measure<'a> = &'a mut dyn FnMut(u64, &StateVector) -> StateVector;
+
 impl Car for PlantCar {
     fn state(&self) -> &StateVector {
         self.0.state()
@@ -316,7 +319,7 @@ impl CampaignSetup {
         &self,
         controller: &mut dyn LoopController,
         car: &mut PlantCar,
-        sensor: &mut dyn FnMut(u64, &StateVector) -> StateVector,
+        sensor: Measure<'_>,
         perception: &mut dyn FnMut(u64, f64, &StateVector) -> Perceived,
     ) -> LoopTrace {
         let timing = (self.controller.deadline, self.controller.timing);
@@ -333,7 +336,7 @@ impl CampaignSetup {
     fn loop_single(
         &self,
         car: &mut PlantCar,
-        measure: &mut dyn FnMut(u64, &StateVector) -> StateVector,
+        measure: Measure<'_>,
         jitter: &JitterSettings,
         rejected_jitter: &mut u64,
     ) -> Result<(LoopTrace, ModelEstimate), RunError> {
@@ -361,10 +364,7 @@ impl CampaignSetup {
     fn loop_decider(
         &self,
         perception: &ScenarioPerception,
-        (car, measure): (
-            &mut PlantCar,
-            &mut dyn FnMut(u64, &StateVector) -> StateVector,
-        ),
+        (car, measure): (&mut PlantCar, Measure<'_>),
         (index, jitter): (u64, JitterSettings),
         rejected_jitter: &mut u64,
     ) -> Result<(LoopTrace, ModelEstimate, RunDecisions), RunError> {
