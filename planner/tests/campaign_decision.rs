@@ -152,3 +152,47 @@ fn without_a_scenario_file_the_campaign_is_unchanged() {
     assert_eq!(summary, summary_before, "summary.json differs from main's");
     std::fs::remove_dir_all(out).ok();
 }
+
+#[test]
+fn a_bad_scenario_file_is_refused_naming_its_key() {
+    let dir = out_dir("bad-scenario");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, text, wanted) in [
+        (
+            "slow.toml",
+            "speed_m_s = 2.0\n",
+            "speed_m_s: must be in [5, 70] m/s, got 2",
+        ),
+        (
+            "jitter.toml",
+            "[jitter]\nseed = 3\n",
+            "jitter: the campaign draws perception jitter",
+        ),
+        (
+            "lanes.toml",
+            "[road]\nlanes = [\"inside\", \"inside\"]\n",
+            "road.lanes",
+        ),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let output = campaign(
+            &[
+                "--runs",
+                "1",
+                "--plant-distribution",
+                "deploy/campaign/d0.toml",
+                "--scenario-file",
+                path.to_str().unwrap(),
+            ],
+            &dir.join("out"),
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains(&format!("scenario file {}: {wanted}", path.display())),
+            "{stderr}"
+        );
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
