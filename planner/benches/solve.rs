@@ -245,8 +245,6 @@ fn scenario_list(base: &PlannerOptions, samples: usize) {
 /// robust planning, the 80 ms real-time deadline), a fresh decider each
 /// sample. The wire hop around it is not included (tens of microseconds).
 fn decision_latency(samples: usize) {
-    use cis_core::road::LaneChangeSide;
-    use cis_core::wire::{CandidateSide, CandidateTube, Header, ObstacleTrack, TubeMsg};
     use cis_planner::closed_loop::{
         ControllerConfig, REAL_TIME_BUDGET, REAL_TIME_DEADLINE, REAL_TIME_DECISION_BUDGET,
     };
@@ -267,42 +265,11 @@ fn decision_latency(samples: usize) {
         let mut times_ms = Vec::new();
         let mut decided = String::new();
         for _ in 0..samples {
-            let tube = |side| {
-                let spec = RoadSpec {
-                    side,
-                    obstacle_m,
-                    ..RoadSpec::default()
-                };
-                generate(&spec, &PlannerOptions::default().params).expect("seed variant")
+            let road = RoadSpec {
+                obstacle_m,
+                ..RoadSpec::default()
             };
-            let outside = tube(LaneChangeSide::Outside);
-            let message = TubeMsg {
-                header: Header {
-                    version: cis_core::wire::WIRE_VERSION,
-                    sequence: 0,
-                    publisher_id: 1,
-                    stamp_ns: 0,
-                },
-                tube: outside.tube.clone(),
-                obstacle_present: true,
-                cycle: 0,
-                candidates: vec![
-                    CandidateTube {
-                        side: CandidateSide::Outside,
-                        tube: outside.tube,
-                    },
-                    CandidateTube {
-                        side: CandidateSide::Inside,
-                        tube: tube(LaneChangeSide::Inside).tube,
-                    },
-                ],
-                obstacle: Some(ObstacleTrack::on_host_lane(
-                    &outside.spec,
-                    obstacle_m,
-                    0.0,
-                    0.0,
-                )),
-            };
+            let (message, outside) = two_candidates(&road, 0.0);
             let mut decider =
                 Decider::new(|| config.build(), BrakingSettings::default()).expect("decider");
             decider.set_decision_time_budget(cap);
