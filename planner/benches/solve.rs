@@ -467,7 +467,10 @@ fn cycles_to_steer(
     let mut state = scenario.initial_state;
     for cycle in 0..10u64 {
         let travelled_m = state[cis_core::state::U] * cycle as f64 * horizon.interval_s();
-        let (message, _) = two_candidates(road, travelled_m);
+        let (mut message, _) = two_candidates(road, travelled_m);
+        // This cycle's tube: the braking check counts no planning ahead.
+        message.cycle = cycle;
+        message.header.sequence = cycle;
         let result = decider.cycle(cycle, &state, &message);
         if trace {
             println!(

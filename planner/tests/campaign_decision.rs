@@ -173,6 +173,11 @@ fn a_bad_scenario_file_is_refused_naming_its_key() {
             "[road]\nlanes = [\"inside\", \"inside\"]\n",
             "road.lanes",
         ),
+        (
+            "moving.toml",
+            "obstacle_speed_m_s = 5.0\n",
+            "obstacle_speed_m_s = 5: the campaign does not judge a moving obstacle",
+        ),
     ] {
         let path = dir.join(name);
         std::fs::write(&path, text).unwrap();
@@ -194,5 +199,21 @@ fn a_bad_scenario_file_is_refused_naming_its_key() {
             "{stderr}"
         );
     }
+    // Without a file, a speed at which the seed's curve has no steady
+    // cornering is refused naming the flag.
+    let output = campaign(
+        &[
+            "--runs",
+            "1",
+            "--plant-distribution",
+            "deploy/campaign/d0.toml",
+            "--speed",
+            "70",
+        ],
+        &dir.join("out"),
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--speed 70: "), "{stderr}");
     std::fs::remove_dir_all(dir).ok();
 }

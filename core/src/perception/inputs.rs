@@ -19,9 +19,8 @@ use crate::traffic::{OtherVehicle, Traffic, HORIZON_S};
 pub struct ScenarioFile {
     #[serde(default)]
     pub road: RoadOverrides,
-    /// Simulated time at which the obstacle appears, s.
-    #[serde(default)]
-    pub obstacle_appears_s: f64,
+    /// Simulated time at which the obstacle appears, s (unset: the flag's).
+    pub obstacle_appears_s: Option<f64>,
     /// Perception jitter; unset fields keep the flags' values.
     #[serde(default)]
     pub jitter: JitterOverrides,
@@ -360,8 +359,11 @@ impl PerceptionInputs {
     /// as a flag) a scenario's `side` alone leaves the lanes as they are.
     pub fn apply_scenario(&mut self, path: &Path, scenario: &ScenarioFile, lanes_flag: bool) {
         scenario.road.apply(&mut self.spec);
-        self.appears_s = scenario.obstacle_appears_s;
         let key = |key: &str| format!("scenario file {}: {key}", path.display());
+        if let Some(appears_s) = scenario.obstacle_appears_s {
+            self.appears_s = appears_s;
+            self.names.appears = key("obstacle_appears_s");
+        }
         let road = &scenario.road;
         if road.radius_m.is_some() {
             self.names.radius = key("road.radius_m");
@@ -372,7 +374,6 @@ impl PerceptionInputs {
         if road.obstacle_m.is_some() {
             self.names.obstacle = key("road.obstacle_m");
         }
-        self.names.appears = key("obstacle_appears_s");
         if let Some(speed_m_s) = scenario.speed_m_s {
             self.spec.speed_m_s = speed_m_s;
             self.names.speed = key("speed_m_s");
@@ -419,6 +420,22 @@ impl PerceptionInputs {
 mod tests {
     use super::*;
     use crate::wire;
+
+    #[test]
+    fn a_file_without_an_appearance_time_keeps_the_flags() {
+        let path = Path::new("t.toml");
+        let mut inputs = PerceptionInputs::new(RoadSpec::default());
+        inputs.appears_s = 0.5;
+        let flag_name = inputs.names.appears.clone();
+        let file: ScenarioFile = toml::from_str("speed_m_s = 30.0\n").unwrap();
+        inputs.apply_scenario(path, &file, false);
+        assert_eq!(inputs.appears_s, 0.5);
+        assert_eq!(inputs.names.appears, flag_name);
+        let file: ScenarioFile = toml::from_str("obstacle_appears_s = 1.5\n").unwrap();
+        inputs.apply_scenario(path, &file, false);
+        assert_eq!(inputs.appears_s, 1.5);
+        assert!(inputs.names.appears.contains("t.toml: obstacle_appears_s"));
+    }
 
     #[test]
     fn scenario_file_errors_name_the_line_and_field() {

@@ -27,9 +27,8 @@ use crate::estimate::ModelEstimate;
 use crate::PlanError;
 
 /// How far the tube reaches past the obstacle, m: as `perception-stub`
-/// publishes it (`TUBE_LENGTH_PAST_OBSTACLE_M`), for a loop that re-plans
-/// 3 s ahead for several seconds.
-pub const TUBE_LENGTH_PAST_OBSTACLE_M: f64 = 300.0;
+/// publishes it, for a loop that re-plans 3 s ahead for several seconds.
+pub use cis_core::perception::TUBE_LENGTH_PAST_OBSTACLE_M;
 
 /// The campaign's road: the seed scenario with the tube `perception-stub`
 /// publishes when the obstacle is there from the start.

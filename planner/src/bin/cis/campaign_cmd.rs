@@ -162,7 +162,11 @@ fn setup(args: &CampaignArgs) -> anyhow::Result<CampaignSetup> {
         ..RoadSpec::default()
     };
     let (scenario, perception) = match &args.scenario_file {
-        None => (campaign_scenario_at(seed_road)?, None),
+        None => (
+            campaign_scenario_at(seed_road)
+                .map_err(|e| anyhow::anyhow!("--speed {}: {e}", args.speed))?,
+            None,
+        ),
         Some(path) => {
             replay_prefix.push_str(&format!(" --scenario-file {}", path.display()));
             let (_, draw) = draw_run(&distribution, args.seed, 0);
@@ -191,6 +195,14 @@ fn scenario_perception(
     draw: &PlantDraw,
 ) -> anyhow::Result<ScenarioPerception> {
     let file = read_scenario(path)?;
+    if let Some(speed) = file.obstacle_speed_m_s.filter(|&v| v != 0.0) {
+        // Each lane is judged in its tube with the obstacle where it
+        // appears; a moving one would fail a car that rightly stays behind it.
+        bail!(
+            "scenario file {}: obstacle_speed_m_s = {speed}: the campaign does not judge a moving obstacle yet (perception-stub and the planner handle it)",
+            path.display()
+        );
+    }
     if file.jitter != JitterOverrides::default() {
         bail!(
             "scenario file {}: jitter: the campaign draws perception jitter from the plant distribution ([perception]); remove the [jitter] section",
@@ -211,7 +223,7 @@ fn scenario_perception(
                 path.display()
             )
         })?;
-    Ok(ScenarioPerception::new(schedule)?)
+    ScenarioPerception::new(schedule).with_context(|| format!("scenario file {}", path.display()))
 }
 
 fn replay_dir(out: &Path, index: u64) -> String {
