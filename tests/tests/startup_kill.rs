@@ -73,7 +73,7 @@ fn stale_removals(logs: &str) -> (usize, usize) {
         .fold((0, 0), |(nodes, files), line| {
             (
                 nodes + field(line, "dead_nodes_removed") + field(line, "unfinished_nodes_removed"),
-                files + field(line, "files_removed"),
+                files + field(line, "files_removed") + field(line, "unsized_segments_removed"),
             )
         })
 }
@@ -137,8 +137,13 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
     )
     .expect("iceoryx2 config");
 
-    let seed = u64::from(std::process::id()) | 1;
-    println!("seed {seed}");
+    // CIS_STARTUP_KILL_SEED replays a failed run's delays (timing still varies).
+    let seed = std::env::var("CIS_STARTUP_KILL_SEED")
+        .ok()
+        .and_then(|seed| seed.parse().ok())
+        .unwrap_or(u64::from(std::process::id()))
+        | 1;
+    println!("seed {seed} (CIS_STARTUP_KILL_SEED={seed} replays its delays)");
     let mut random = Random(seed);
     let binaries = ["perception-stub", "planner", "vehicle-sim"];
     let started = Instant::now();

@@ -6,12 +6,14 @@
 //! WaitSet. Nothing here polls.
 
 pub mod clock;
+mod creator;
 pub mod realtime;
 pub mod receiver;
 pub mod recovery;
 pub mod sender;
 pub mod services;
 pub mod stale_nodes;
+pub mod unsized_segments;
 
 pub use clock::monotonic_ns;
 pub use receiver::Receiver;
@@ -96,18 +98,28 @@ pub fn create_node(name: &str) -> Result<Node<ipc::Service>, TransportError> {
         .as_str()
         .try_into()
         .map_err(|e| TransportError::ipc("node name", name, e))?;
+    // Before the node: its creation's cleanup of dead nodes is what hangs
+    // on an empty segment.
+    let unsized_segments_removed =
+        unsized_segments::remove_unsized_segments(Config::global_config());
     let node = NodeBuilder::new()
         .name(&node_name)
         .create::<ipc::Service>()
         .map_err(|e| TransportError::ipc("node creation", name, e))?;
     // A failed cleanup leaves files behind but does not stop this process.
-    match stale_nodes::remove_stale_nodes(node.config()) {
+    let report =
+        stale_nodes::remove_stale_nodes(node.config()).map(|report| stale_nodes::StaleNodeReport {
+            unsized_segments_removed,
+            ..report
+        });
+    match report {
         Ok(report) if report.is_news() => tracing::info!(
             dead_nodes_removed = report.dead_nodes_removed,
             dead_nodes_failed = report.dead_nodes_failed,
             unfinished_nodes_removed = report.unfinished_nodes_removed,
             unfinished_nodes_kept = report.unfinished_nodes_kept,
             orphaned_events_removed = report.orphaned_events_removed,
+            unsized_segments_removed = report.unsized_segments_removed,
             files_removed = report.files_removed,
             "{STALE_NODES_LOG}"
         ),

@@ -46,15 +46,12 @@ use std::ffi::OsStr;
 use std::os::unix::ffi::OsStrExt;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use iceoryx2_bb_posix::clock::Time;
-use iceoryx2_bb_posix::process::Process;
-use iceoryx2_bb_posix::unique_system_id::UniqueSystemId;
 use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
 
+use crate::creator::{creator_may_be_at_work, pid_of, pids_are_checkable};
 use crate::TransportError;
 
 type Event = <ipc::Service as iceoryx2::service::Service>::Event;
@@ -80,6 +77,9 @@ pub struct StaleNodeReport {
     pub unfinished_nodes_kept: usize,
     /// Listener events of processes that are gone, removed.
     pub orphaned_events_removed: usize,
+    /// Empty shared-memory segments of dead creators, removed before the
+    /// node was made ([`crate::unsized_segments`]).
+    pub unsized_segments_removed: usize,
     /// Files removed by us (iceoryx2's own removals are not counted).
     pub files_removed: usize,
 }
@@ -91,6 +91,7 @@ impl StaleNodeReport {
             + self.dead_nodes_failed
             + self.unfinished_nodes_removed
             + self.orphaned_events_removed
+            + self.unsized_segments_removed
             + self.files_removed
             > 0
     }
@@ -120,7 +121,7 @@ pub fn remove_stale_nodes(config: &Config) -> Result<StaleNodeReport, TransportE
         match view.blocking_remove_stale_resources(timeout) {
             Ok(()) => report.dead_nodes_removed += 1,
             Err(error) => {
-                tracing::debug!(
+                tracing::warn!(
                     node = id,
                     ?error,
                     "a dead iceoryx2 node could not be removed"
@@ -176,11 +177,6 @@ fn remove_orphaned_events(config: &Config, node_pids: &BTreeSet<i32>) -> usize {
         .count()
 }
 
-/// The process id in a `UniqueSystemId`.
-fn pid_of(id: u128) -> i32 {
-    UniqueSystemId::from(id).pid().value()
-}
-
 fn list(
     config: &Config,
     mut each: impl FnMut(NodeState<ipc::Service>),
@@ -190,36 +186,6 @@ fn list(
         CallbackProgression::Continue
     })
     .map_err(|e| TransportError::ipc("node listing", "*", e))
-}
-
-/// Whether the process ids in node ids are ours to check: iceoryx2 writes
-/// the first process id of `/proc/self/status`'s `NSpid`, which is not the
-/// one `kill` takes inside a nested PID namespace.
-fn pids_are_checkable() -> bool {
-    i64::from(Process::self_host_pid().value()) == i64::from(std::process::id())
-}
-
-/// Whether the process that made node `id` may still be creating it: it
-/// exists (or we may not signal it), or the id is younger than `bound`.
-fn creator_may_be_at_work(id: u128, bound: Duration) -> bool {
-    let pid = pid_of(id);
-    let id = UniqueSystemId::from(id);
-    // SAFETY: signal 0 only checks for existence and permission.
-    let exists = pid <= 0
-        || unsafe { libc::kill(pid, 0) } == 0
-        || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
-    exists || age(&id.creation_time()).is_none_or(|age| age < bound)
-}
-
-/// How long ago `time` was, on its own clock; `None` if it cannot be told.
-/// A time ahead of now (an id from an earlier boot) counts as old.
-fn age(time: &Time) -> Option<Duration> {
-    let now = Time::now_with_clock(time.clock_type()).ok()?;
-    Some(
-        now.as_duration()
-            .checked_sub(time.as_duration())
-            .unwrap_or(Duration::MAX),
-    )
 }
 
 /// Where a config puts node files.

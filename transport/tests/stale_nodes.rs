@@ -229,6 +229,7 @@ fn dead_and_unfinished_nodes_go_live_ones_stay() {
             unfinished_nodes_kept: 1,
             // Its id is younger than the creation timeout.
             orphaned_events_removed: 0,
+            unsized_segments_removed: 0,
             files_removed: 1,
         }
     );
