@@ -89,10 +89,7 @@ impl BrakingModel {
         deceleration_fraction: f64,
         delay_s: f64,
     ) -> Result<Self, BrakingError> {
-        let (front, rear) = (params.front_axle_load_kg, params.rear_axle_load_kg);
-        let mu = (params.front_tire.friction_mu * front + params.rear_tire.friction_mu * rear)
-            / (front + rear);
-        Self::new(mu, deceleration_fraction, delay_s)
+        Self::new(braking_friction(params), deceleration_fraction, delay_s)
     }
 
     /// The constant deceleration once the brakes are on, m/s^2.
@@ -126,6 +123,13 @@ impl BrakingModel {
         let closing_m_s = (speed_m_s - obstacle_speed_m_s).max(0.0);
         closing_m_s * self.delay_s + closing_m_s * closing_m_s / (2.0 * self.deceleration_m_s2())
     }
+}
+
+/// The friction a car's brakes can use: the tires' friction, weighted by
+/// the axle loads (ideal brake balance on static loads).
+pub fn braking_friction(params: &VehicleParams) -> f64 {
+    let (front, rear) = (params.front_axle_load_kg, params.rear_axle_load_kg);
+    (params.front_tire.friction_mu * front + params.rear_tire.friction_mu * rear) / (front + rear)
 }
 
 /// Speeds are along the lane, forwards: an obstacle coming towards the car

@@ -4,12 +4,23 @@
 //! (per-axle tires, mass, yaw inertia, CG), and a steering actuator with a
 //! first-order lag, its own rate limit and an angle offset (bias). Both the
 //! `vehicle-sim` process and in-process closed loops run this plant.
+//!
+//! Braking: an emergency-braking command applies the brakes, which after
+//! their dead time decelerate the car at a share of its true tires'
+//! friction until it stands still (the braking check's model, with the
+//! true friction in place of the assumed one). Straight-line braking only:
+//! the tires' lateral forces keep their full grip (no combined slip), which
+//! is optimistic while the car corners. The 3-DoF model divides by the
+//! speed and grows stiff as it falls, so below [`STANDSTILL_M_S`] the car
+//! counts as stopped and is held where it is.
 
 use serde::{Deserialize, Serialize};
 
 use crate::actuator::LagStep;
+use crate::braking::{braking_friction, DEFAULT_DELAY_S};
+use crate::params::GRAVITY_M_S2;
 use crate::rk4;
-use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R};
+use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R, OMEGA, U, V};
 use crate::{SteeringLimits, VehicleParams};
 
 /// The steering actuator of the plant, per axle `[front, rear]`.
@@ -38,6 +49,30 @@ impl Default for ActuatorSettings {
     }
 }
 
+/// The speed below which a braking car counts as stopped, m/s. The held
+/// state keeps this speed (with no lateral motion), so that it stays a
+/// valid model state (`u > 0`) for everything that reads it; the car no
+/// longer moves.
+pub const STANDSTILL_M_S: f64 = 0.5;
+
+/// The plant's brakes, applied by emergency-braking commands.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BrakeSettings {
+    /// The share of the true tires' friction the brakes use (1 = full ABS braking).
+    pub deceleration_fraction: f64,
+    /// Dead time from the first braking command to full deceleration, s.
+    pub delay_s: f64,
+}
+
+impl Default for BrakeSettings {
+    fn default() -> Self {
+        Self {
+            deceleration_fraction: 1.0,
+            delay_s: DEFAULT_DELAY_S,
+        }
+    }
+}
+
 /// Plant settings; the defaults equal the planner's model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantSettings {
@@ -52,6 +87,8 @@ pub struct PlantSettings {
     pub command_timeout_s: f64,
     /// Front-only steering locks the rear wheels.
     pub four_wheel: bool,
+    #[serde(default)]
+    pub brakes: BrakeSettings,
 }
 
 impl Default for PlantSettings {
@@ -63,6 +100,7 @@ impl Default for PlantSettings {
             step_s: 1e-3,
             command_timeout_s: 0.2,
             four_wheel: false,
+            brakes: BrakeSettings::default(),
         }
     }
 }
@@ -76,6 +114,9 @@ pub struct PlantCounters {
     pub angle_limited_steps: u64,
     /// Commands with non-finite values (ignored).
     pub rejected_commands: u64,
+    /// Integration steps with the brakes decelerating the car.
+    #[serde(default)]
+    pub braking_steps: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -87,6 +128,11 @@ pub struct Plant {
     commanded: SteeringRates,
     actual_rates: SteeringRates,
     last_command_s: Option<f64>,
+    /// Since when the brakes are applied, s (none: released).
+    braking_since_s: Option<f64>,
+    /// The brakes' full deceleration, m/s^2.
+    deceleration_m_s2: f64,
+    stopped: bool,
     pub counters: PlantCounters,
 }
 
@@ -96,12 +142,17 @@ impl Plant {
     pub fn new(settings: PlantSettings, initial_state: StateVector) -> Self {
         Self {
             lag: LagStep::new(settings.actuator.lag_s, settings.step_s),
-            settings,
             state: initial_state,
             time_s: 0.0,
             commanded: [0.0, 0.0],
             actual_rates: [0.0, 0.0],
             last_command_s: None,
+            braking_since_s: None,
+            deceleration_m_s2: settings.brakes.deceleration_fraction
+                * braking_friction(&settings.params)
+                * GRAVITY_M_S2,
+            stopped: false,
+            settings,
             counters: PlantCounters::default(),
         }
     }
@@ -171,6 +222,31 @@ impl Plant {
         self.last_command_s = Some(self.time_s);
     }
 
+    /// Applies (`true`) or releases the brakes from now on. Applying them
+    /// again while applied keeps the time they came on (their dead time
+    /// runs once).
+    pub fn brake(&mut self, on: bool) {
+        self.braking_since_s = if on {
+            Some(self.braking_since_s.unwrap_or(self.time_s))
+        } else {
+            None
+        };
+    }
+
+    /// Whether the brakes are decelerating the car now (past their dead
+    /// time, and the car not yet stopped).
+    pub fn braking(&self) -> bool {
+        !self.stopped
+            && self
+                .braking_since_s
+                .is_some_and(|since| self.time_s - since >= self.settings.brakes.delay_s - 1e-9)
+    }
+
+    /// Whether the car has braked to a standstill ([`STANDSTILL_M_S`]).
+    pub fn stopped(&self) -> bool {
+        self.stopped
+    }
+
     /// Integrates `duration_s` of time (a whole number of steps).
     pub fn advance(&mut self, duration_s: f64) {
         let steps = (duration_s / self.settings.step_s).round() as usize;
@@ -181,6 +257,11 @@ impl Plant {
 
     fn step(&mut self) {
         let h = self.settings.step_s;
+        if self.stopped {
+            self.time_s += h;
+            return;
+        }
+        let braking = self.braking();
         let target = if self.command_stale() {
             [0.0, 0.0]
         } else {
@@ -207,6 +288,17 @@ impl Plant {
         self.actual_rates = end_rates;
         self.state = rk4::step(&self.settings.params, &self.state, &rates, h);
         self.time_s += h;
+        if braking {
+            // The model holds u constant: the brakes change it between steps.
+            self.counters.braking_steps += 1;
+            self.state[U] -= self.deceleration_m_s2 * h;
+            if self.state[U] <= STANDSTILL_M_S {
+                self.state[U] = STANDSTILL_M_S;
+                self.state[V] = 0.0;
+                self.state[OMEGA] = 0.0;
+                self.stopped = true;
+            }
+        }
     }
 }
 
@@ -358,5 +450,63 @@ mod tests {
         }
         let gap = (plant.state()[1] - nominal.state()[1]).abs();
         assert!(gap > 0.05, "mismatch moved the car by only {gap} m");
+    }
+
+    /// Distance along the path from `a` to `b` on a straight road (x).
+    fn travel(a: &StateVector, b: &StateVector) -> f64 {
+        (b[0] - a[0]).hypot(b[1] - a[1])
+    }
+
+    #[test]
+    fn the_brakes_stop_the_car_where_the_braking_check_says() {
+        // Straight ahead at 30 m/s on a plant with mu 0.8: the stopping
+        // distance is the dead time at speed plus v^2 / (2 a).
+        let mut start = [0.0; crate::state::NX];
+        start[U] = 30.0;
+        let params = VehicleParams::default().with_friction(0.8);
+        let settings = PlantSettings {
+            params,
+            ..PlantSettings::default()
+        };
+        let mut plant = Plant::new(settings, start);
+        plant.command([0.0, 0.0]);
+        plant.brake(true);
+        plant.advance(0.1);
+        assert!(!plant.braking(), "braking within the dead time");
+        assert_eq!(plant.state()[U], 30.0);
+        plant.brake(true); // again: the dead time runs once
+        plant.advance(0.1);
+        assert!(plant.braking());
+        plant.advance(5.0);
+        assert!(plant.stopped());
+        let model =
+            crate::braking::BrakingModel::for_vehicle(&params, 1.0, DEFAULT_DELAY_S).unwrap();
+        let expected = model.stopping_distance_m(30.0).unwrap();
+        let travelled = travel(&start, plant.state());
+        // The held speed's last few cm are not travelled.
+        assert!(
+            (travelled - expected).abs() < 0.05,
+            "stopped after {travelled} m, the braking check says {expected} m"
+        );
+        let held = *plant.state();
+        plant.advance(1.0);
+        assert_eq!(*plant.state(), held, "a stopped car moved");
+        assert_eq!(held[U], STANDSTILL_M_S);
+        assert!(plant.counters.braking_steps > 3000);
+    }
+
+    #[test]
+    fn released_brakes_keep_the_speed_and_rearm_their_dead_time() {
+        let mut plant = Plant::new(PlantSettings::default(), cornering());
+        plant.brake(true);
+        plant.advance(0.3);
+        let slowed = plant.state()[U];
+        assert!(slowed < 35.0 - 0.5, "{slowed}");
+        plant.brake(false);
+        plant.advance(0.1);
+        assert_eq!(plant.state()[U], slowed);
+        plant.brake(true);
+        plant.advance(0.1);
+        assert_eq!(plant.state()[U], slowed, "the dead time did not run again");
     }
 }

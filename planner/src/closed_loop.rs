@@ -119,6 +119,8 @@ pub trait Car {
     fn sensed_state(&self) -> StateVector;
     /// Steering rates from now on, rad/s.
     fn command(&mut self, rates: SteeringRates);
+    /// Applies (`true`, an emergency-braking command) or releases the brakes.
+    fn brake(&mut self, on: bool);
     fn advance(&mut self, duration_s: f64);
 }
 
@@ -320,6 +322,7 @@ pub fn run(
     let mut measured = sensor(step, &car.sensed_state());
     // Real time: the command the car runs this cycle (decided the cycle before).
     let mut executing: SteeringRates = [0.0, 0.0];
+    let mut executing_brake = false;
     while step < run_steps {
         let cycle = step / STEPS_PER_CYCLE;
         let sim_time_s = (step * 10_000_000) as f64 * 1e-9;
@@ -335,11 +338,16 @@ pub fn run(
             ),
         };
         let (decision, record) = controller.plan(plan_cycle, &plan_from, &seen, cycle);
-        let applied = match timing {
-            LoopTiming::Lockstep => decision.rates,
-            LoopTiming::RealTime => std::mem::replace(&mut executing, decision.rates),
+        let brake = decision.kind == CommandKind::Brake;
+        let (applied, applied_brake) = match timing {
+            LoopTiming::Lockstep => (decision.rates, brake),
+            LoopTiming::RealTime => (
+                std::mem::replace(&mut executing, decision.rates),
+                std::mem::replace(&mut executing_brake, brake),
+            ),
         };
         car.command(applied);
+        car.brake(applied_brake);
         if trace.first_plan.is_none() {
             trace.first_plan.clone_from(&decision.plan);
         }

@@ -10,9 +10,11 @@
 //! start and estimator, and every controller is told the command actually
 //! sent, so that its actuator model follows the car whichever side commands.
 //!
-//! Braking is latched once decided: the plant model keeps a constant speed
-//! (braking is not simulated), so a re-check from the measured speed would
-//! wrongly see the gap shrink as if the car never braked.
+//! Braking is latched once decided (a re-check with the assumed model
+//! would count the brakes' dead time again), with one way out: once the
+//! dead time has passed, the deceleration measured from the car's speed
+//! ([`BrakingWatch`]) re-checks it, and if braking falls short (a road
+//! slipperier than assumed) the decision steers instead, once.
 
 use std::time::Duration;
 
@@ -22,8 +24,9 @@ use cis_core::wire::{
     CandidateReport, CandidateSide, CandidateTube, CommandKind, DecisionKind, DecisionRecord,
     PlanStatus, TubeMsg,
 };
-use cis_core::DrivableTube;
+use cis_core::{DrivableTube, LaneCentre};
 
+use crate::braking_watch::BrakingWatch;
 use crate::decision::{decide, Candidate, Decision};
 use crate::estimate::PlantEstimator;
 use crate::mpc::{CycleDecision, MpcController};
@@ -82,8 +85,12 @@ pub struct Decider {
     controllers: Vec<(CandidateSide, MpcController)>,
     braking: BrakingSettings,
     triggered: bool,
-    /// Braking was decided: it stays (see the module documentation).
+    /// Braking was decided: it stays (see the module documentation)
+    /// unless the measured deceleration falls short.
     braking_latched: bool,
+    /// Braking was decided and fell short: it is not decided again.
+    braking_fell_short: bool,
+    watch: BrakingWatch,
     /// The side of the lane change under way (the last steered into).
     under_way: Option<CandidateSide>,
     /// The side whose controller gave the last command: only its own plan,
@@ -122,9 +129,11 @@ impl Decider {
             .collect::<Result<_, _>>()?;
         Ok(Self {
             controllers,
+            watch: BrakingWatch::new(braking.delay_s, CYCLE_S),
             braking,
             triggered: false,
             braking_latched: false,
+            braking_fell_short: false,
             under_way: None,
             followed: None,
             last_peak_deg: [None; 3],
@@ -177,6 +186,8 @@ impl Decider {
         }
         self.triggered = false;
         self.braking_latched = false;
+        self.braking_fell_short = false;
+        self.watch = BrakingWatch::new(self.braking.delay_s, CYCLE_S);
         self.under_way = None;
         self.followed = None;
         self.last_peak_deg = [None; 3];
@@ -284,20 +295,31 @@ impl Decider {
         state: &StateVector,
         message: &TubeMsg,
     ) -> Option<BrakingVerdict> {
-        let track = message.obstacle?;
         let model = BrakingModel::for_vehicle(
             &self.estimator().params(),
             self.braking.deceleration_fraction,
             self.braking.delay_s,
         )
         .ok()?;
+        self.verdict_with(&model, cycle, state, message)
+    }
+
+    /// The braking check with `model` (the assumed or the measured braking).
+    fn verdict_with(
+        &self,
+        model: &BrakingModel,
+        cycle: u64,
+        state: &StateVector,
+        message: &TubeMsg,
+    ) -> Option<BrakingVerdict> {
+        let track = message.obstacle?;
         let speed_m_s = state[U].max(0.0);
         // Planning ahead of the tube's state: the gap shrinks meanwhile.
         let ahead_s = cycle.saturating_sub(message.cycle) as f64 * CYCLE_S;
         let closing_m_s = speed_m_s - track.speed_m_s;
         let gap_m = track.distance_m - self.braking.front_bumper_m - closing_m_s * ahead_s;
         braking_avoids(
-            &model,
+            model,
             &Encounter {
                 gap_m,
                 speed_m_s,
@@ -326,9 +348,33 @@ impl Decider {
         let verdict = self.braking_verdict(cycle, state, message);
         let margin = verdict.map(|v| v.margin_m).filter(|m| m.is_finite());
         let avoids = verdict.is_some_and(|v| v.avoids);
-        if self.braking_latched || (self.under_way.is_none() && avoids) {
+        if self.braking_latched {
+            let measured = self
+                .watch
+                .measured_model(cycle, state[U])
+                .and_then(|model| self.verdict_with(&model, cycle, state, message));
+            match measured {
+                Some(verdict) if !verdict.avoids => {
+                    // Escalate to steering; the brakes are released, as the
+                    // lane change is planned at a constant speed.
+                    tracing::warn!(
+                        cycle,
+                        measured_deceleration_m_s2 = verdict.deceleration_m_s2,
+                        margin_m = verdict.margin_m,
+                        "braking falls short of the obstacle: steering instead"
+                    );
+                    self.braking_latched = false;
+                    self.braking_fell_short = true;
+                }
+                _ => {
+                    let margin = measured.map(|v| v.margin_m).or(margin);
+                    return self.brake(cycle, state, message, margin);
+                }
+            }
+        } else if self.under_way.is_none() && avoids && !self.braking_fell_short {
             self.braking_latched = true;
-            return self.brake(cycle, margin);
+            self.watch.start(cycle);
+            return self.brake(cycle, state, message, margin);
         }
         self.apply_deadlines();
         self.apply_time_budgets(message.candidates.len());
@@ -466,10 +512,16 @@ impl Decider {
         }
     }
 
-    fn brake(&mut self, cycle: u64, margin: Option<f64>) -> DecidedCycle {
-        // Hold the lane: the car cruises in steady cornering on it, whose
-        // steering angle a zero rate keeps.
-        let rates = [0.0, 0.0];
+    fn brake(
+        &mut self,
+        cycle: u64,
+        state: &StateVector,
+        message: &TubeMsg,
+        margin: Option<f64>,
+    ) -> DecidedCycle {
+        // Hold the lane as the car slows.
+        let lane = host_lane(message);
+        let rates = self.leading().lane_keeping_rates(state, &lane, CYCLE_S);
         let mut command = CycleDecision::fallback(PlanStatus::NotSolved, String::new(), rates);
         command.kind = CommandKind::Brake;
         command.failure = None;
@@ -561,5 +613,30 @@ impl Decider {
     /// The side of the change under way, if one has begun.
     pub fn under_way(&self) -> Option<CandidateSide> {
         self.under_way
+    }
+}
+
+/// The host lane's centre: the lanes are concentric, and the obstacle
+/// sits on the host lane's centre (a line through it along its heading on
+/// a straight road). Without a track, the target lane's.
+fn host_lane(message: &TubeMsg) -> LaneCentre {
+    let lane = message.tube.target_lane;
+    let Some(track) = message.obstacle else {
+        return lane;
+    };
+    match lane {
+        LaneCentre::Arc {
+            centre_m,
+            clockwise,
+            ..
+        } => LaneCentre::Arc {
+            centre_m,
+            radius_m: (track.x_m - centre_m[0]).hypot(track.y_m - centre_m[1]),
+            clockwise,
+        },
+        LaneCentre::Line { .. } => LaneCentre::Line {
+            origin_m: [track.x_m, track.y_m],
+            heading_rad: track.heading_rad,
+        },
     }
 }

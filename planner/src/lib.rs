@@ -12,6 +12,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod audit;
+pub mod braking_watch;
 pub mod campaign;
 pub mod cli;
 pub mod closed_loop;
@@ -21,6 +22,7 @@ pub mod envelope;
 pub mod error;
 pub mod estimate;
 pub mod ipopt;
+pub mod lane_keeping;
 pub mod mpc;
 pub mod ocp;
 pub mod options;

@@ -256,6 +256,25 @@ impl MpcController {
         self.triggered || obstacle_present
     }
 
+    /// Steering that holds the car in `lane` over the next `cycle_s` while
+    /// its speed changes ([`crate::lane_keeping`]): the braking command's.
+    pub fn lane_keeping_rates(
+        &self,
+        state: &StateVector,
+        lane: &cis_core::LaneCentre,
+        cycle_s: f64,
+    ) -> SteeringRates {
+        let options = self.planner.options();
+        crate::lane_keeping::lane_keeping_rates(
+            &options.params,
+            &options.limits,
+            if options.four_wheel { 2 } else { 1 },
+            state,
+            lane,
+            cycle_s,
+        )
+    }
+
     /// The fallback's steering: back towards steady cornering in the target
     /// lane, rate-limited ("hold the lane"), rather than freezing a steering
     /// angle that may be mid-manoeuvre.

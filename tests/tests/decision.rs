@@ -9,6 +9,7 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use cis_core::body::{polygon_clearance, BodyGeometry};
+use cis_core::braking::BrakingModel;
 use cis_core::road::RoadSpec;
 use cis_core::tube::Point;
 use cis_core::wire::PlanMsg;
@@ -207,12 +208,11 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
     let run = run(
         "decision-brake",
         &["--lanes", "outside,inside", "--obstacle", "100"],
-        "2",
+        "5",
     );
-    assert_eq!(run.audit.len(), 21, "{}", run.context());
-    // Braking avoids it when decided (100 - 2.46 m against 85.05 m);
-    // the decision then holds (the sim keeps the speed, so the live margin
-    // recorded each cycle shrinks).
+    assert_eq!(run.audit.len(), 51, "{}", run.context());
+    // Braking avoids it when decided (100 - 2.46 m against 85.05 m), and
+    // the decision then holds.
     let margin = run.audit[0]["decision"]["braking_margin_m"]
         .as_f64()
         .unwrap();
@@ -224,7 +224,42 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
     assert!(run.plans.is_empty(), "no lane-change plan is published");
     let offset = run.final_offset_m();
     assert!(offset.abs() < 0.3, "left the host lane: {offset:.2} m");
-    assert_eq!(run.trajectory["brake_requests"], 20, "{}", run.context());
+    assert_eq!(run.trajectory["brake_requests"], 50, "{}", run.context());
+    // The sim's brakes stopped the car short of the obstacle, by about the
+    // braking check's margin, keeping the lane (the offset above).
+    let rows = run.trajectory["trajectory"].as_array().unwrap();
+    let state_at = |row: &Value| -> cis_core::state::StateVector {
+        let values: Vec<f64> = row.as_array().unwrap()[1..9]
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        values.try_into().unwrap()
+    };
+    let last = state_at(rows.last().unwrap());
+    assert_eq!(
+        last[cis_core::state::U],
+        cis_core::plant::STANDSTILL_M_S,
+        "not stopped"
+    );
+    let braking_s = run.trajectory["braking_s"].as_f64().unwrap();
+    let deceleration = BrakingModel::for_vehicle(&VehicleParams::default(), 1.0, 0.2)
+        .unwrap()
+        .deceleration_m_s2();
+    let expected_s = (35.0 - cis_core::plant::STANDSTILL_M_S) / deceleration;
+    assert!(
+        (braking_s - expected_s).abs() < 0.02,
+        "braked {braking_s} s, {expected_s} s expected"
+    );
+    let obstacle = RoadSpec::default().obstacle_footprint(100.0);
+    let (params, body) = (VehicleParams::default(), BodyGeometry::default());
+    let clearance = rows
+        .iter()
+        .map(|row| polygon_clearance(&body.footprint(&params, &state_at(row)), &obstacle))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        (clearance - margin).abs() < 1.0,
+        "stopped {clearance:.2} m short of the obstacle, the check's margin {margin:.2} m"
+    );
 }
 
 #[test]

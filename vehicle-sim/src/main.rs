@@ -118,6 +118,9 @@ impl Sim {
         self.remote.applied(&command, source)?;
         self.command_latency_ns = Some(monotonic_ns().saturating_sub(command.header.stamp_ns));
         self.plant.command(command.steering_rates_rad_s);
+        // Only emergency braking brakes the plant: braking while steering
+        // needs combined slip, which the model does not have.
+        self.plant.brake(command.kind == CommandKind::Brake);
         let kind = match command.kind {
             CommandKind::Plan => "plan",
             CommandKind::Shifted => "shifted",
@@ -129,11 +132,14 @@ impl Sim {
         *self.kinds.entry(kind).or_default() += 1;
         if command.brake_request {
             self.brake_requests += 1;
-            tracing::warn!(
-                cycle = command.cycle,
-                kind,
-                "brake requested (braking is not modelled: the speed stays)"
-            );
+            if command.kind != CommandKind::Brake {
+                tracing::warn!(
+                    cycle = command.cycle,
+                    kind,
+                    "brake requested with steering (braking while steering is not modelled: \
+                     the speed stays)"
+                );
+            }
         }
         self.last_command = Some(command);
         Ok(())

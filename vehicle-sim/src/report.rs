@@ -161,6 +161,7 @@ pub fn finish(
         let worst = judged.iter().find_map(|j| j.worst.clone());
         (Some(inside), peak, worst)
     };
+    let braking_s = counters.braking_steps as f64 * settings.step_s;
     let final_tube = judged.last().map(|j| j.tube);
     let final_lane = judged.last().map(|j| side_name(j.side));
     let report = json!({
@@ -175,6 +176,7 @@ pub fn finish(
         "tubes_received": tubes.received,
         "tubes_rejected": tubes.rejected,
         "brake_requests": brake_requests,
+        "braking_s": braking_s,
         "clamped_rate_commands": counters.clamped_rates,
         "angle_limited_steps": counters.angle_limited_steps,
         "rejected_commands": counters.rejected_commands,
@@ -214,7 +216,7 @@ pub fn finish(
     if !judged.is_empty() {
         println!("vehicle-sim: judged against {}", judged_text(&judged));
     }
-    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; sources: local {} applied, remote {} applied, {} refused; fallback brake requests {brake_requests}; clamped {}; steering held on stale commands {stale_command_s:.2} s", sources.local_applied, sources.remote_applied, sources.remote_refused, counters.clamped_rates);
+    println!("vehicle-sim: actual peak slip {peak:.3} deg; commands {kinds:?}; sources: local {} applied, remote {} applied, {} refused; brake requests {brake_requests}, braking {braking_s:.2} s; clamped {}; steering held on stale commands {stale_command_s:.2} s", sources.local_applied, sources.remote_applied, sources.remote_refused, counters.clamped_rates);
     println!(
         "vehicle-sim: wrote {} and {}",
         out.display(),

@@ -230,6 +230,9 @@ impl Car for PlantCar {
     fn command(&mut self, rates: SteeringRates) {
         self.0.command(rates);
     }
+    fn brake(&mut self, on: bool) {
+        self.0.brake(on);
+    }
     fn advance(&mut self, duration_s: f64) {
         self.0.advance(duration_s);
     }
