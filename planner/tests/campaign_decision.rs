@@ -217,3 +217,57 @@ fn a_bad_scenario_file_is_refused_naming_its_key() {
     assert!(stderr.contains("--speed 70: "), "{stderr}");
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// One 5 s run of `brake-at-100-m.toml` on a plant of friction `mu` (the
+/// planner assumes 0.8): its record.
+fn braking_run(mu: f64) -> Value {
+    let out = out_dir(&format!("brake-{mu}"));
+    std::fs::create_dir_all(&out).unwrap();
+    let distribution = out.join("fixed-mu.toml");
+    std::fs::write(&distribution, format!("[tire]\nfriction_mu = {mu}\n")).unwrap();
+    let output = campaign(
+        &[
+            "--runs",
+            "1",
+            "--duration",
+            "5",
+            "--plant-distribution",
+            distribution.to_str().unwrap(),
+            "--scenario-file",
+            "deploy/campaign/scenarios/brake-at-100-m.toml",
+        ],
+        &out,
+    );
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let record = lines(&runs(&out)).remove(0);
+    std::fs::remove_dir_all(out).ok();
+    record
+}
+
+#[test]
+fn braking_stops_the_car_and_steers_when_the_road_is_slipperier_than_assumed() {
+    // Friction 0.9: braking stops the car short of the obstacle, in its lane.
+    let grippy = braking_run(0.9);
+    let cycles = grippy["decisions"]["decisions"].as_object().unwrap();
+    assert_eq!(cycles.keys().collect::<Vec<_>>(), ["brake"], "{grippy}");
+    assert_eq!(grippy["passed"], true, "{grippy}");
+    let clearance = grippy["metrics"]["body_obstacle_clearance_m"]
+        .as_f64()
+        .unwrap();
+    assert!(clearance > 10.0, "{grippy}");
+
+    // Friction 0.62: the measured deceleration shows braking falls short
+    // once the dead time has passed; the decision steers instead, once.
+    let slippery = braking_run(0.62);
+    let decisions = &slippery["decisions"];
+    let cycles = decisions["decisions"].as_object().unwrap();
+    assert_eq!(cycles["brake"], 4, "{slippery}");
+    assert_eq!(cycles["steer outside"], 46, "{slippery}");
+    assert_eq!(decisions["side_switches"], 0);
+    assert_eq!(slippery["passed"], true, "{slippery}");
+    // Braking alone from the decision would have needed 0.69.
+    let clearance = slippery["metrics"]["body_obstacle_clearance_m"]
+        .as_f64()
+        .unwrap();
+    assert!(clearance > 0.0, "{slippery}");
+}
