@@ -12,8 +12,9 @@
 //! No finished segment is empty, so an empty one is a creation in progress
 //! or a dead creator's. It is the dead creator's when the processes named in
 //! its file name (iceoryx2 names segments after `UniqueSystemId`s, which
-//! carry the creator's process id) are gone, or when it is older than the
-//! creation timeout: a live creator sizes its segment within microseconds.
+//! carry the creator's process id) are gone; where that cannot be told,
+//! when it is older than the creation timeout (a live creator sizes its
+//! segment within microseconds).
 
 use std::ffi::OsStr;
 use std::os::unix::ffi::OsStrExt;
@@ -49,20 +50,21 @@ pub fn remove_unsized_segments(config: &Config) -> usize {
         .count()
 }
 
-/// Whether the empty segment `name` is a dead creator's: older than
-/// `timeout`, or named after ids whose processes are all gone.
+/// Whether the empty segment `name` is a dead creator's: named after ids
+/// whose processes are all gone, or (where that cannot be told) older than
+/// `timeout`.
 fn creators_are_gone(
     name: &[u8],
     metadata: &std::fs::Metadata,
     timeout: Duration,
     pids_checkable: bool,
 ) -> bool {
-    let age = metadata.modified().ok().and_then(|t| t.elapsed().ok());
-    if age.is_some_and(|age| age >= timeout) {
-        return true;
-    }
     let ids = system_ids_in(name);
-    pids_checkable && !ids.is_empty() && ids.into_iter().all(creator_is_gone)
+    if pids_checkable && !ids.is_empty() {
+        return ids.into_iter().all(creator_is_gone);
+    }
+    let age = metadata.modified().ok().and_then(|t| t.elapsed().ok());
+    age.is_some_and(|age| age >= timeout)
 }
 
 /// The `UniqueSystemId`s in a segment's file name: its `_`-separated
