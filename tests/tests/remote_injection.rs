@@ -66,10 +66,30 @@ fn start_monitor(hosts: &NamespacePair, endpoint: &str) -> Child {
         .command_in(&hosts.b, &bin_dir().join("cis-monitor"))
         .args(["--connect", endpoint, "--vehicle-id", "veh9", "--json"])
         .args(["--idle-timeout", "2", "--give-up-after", "30"])
+        .env("RUST_LOG", "info")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("start cis-monitor in namespace b")
+}
+
+/// Waits until `monitor` logs its first sample (its subscription has
+/// reached the bridge), at most `timeout`; its log is drained after.
+fn wait_until_receiving(monitor: &mut Child, timeout: Duration) -> bool {
+    use std::io::BufRead;
+    let stderr = monitor.stderr.take().expect("the monitor's log is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains("receiving") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(timeout).is_ok()
 }
 
 /// Waits (event-woken, bounded) for the first message on `receiver`.
@@ -175,7 +195,7 @@ fn run_with_injection(
         processes.spawn("planner", command);
         roles = "planner,perception-stub,bridge";
     }
-    let monitor = start_monitor(&hosts, &endpoint);
+    let mut monitor = start_monitor(&hosts, &endpoint);
     let sim = processes
         .command("vehicle-sim")
         .args([
@@ -191,6 +211,12 @@ fn run_with_injection(
         .spawn()
         .expect("start vehicle-sim");
     first(&states, Duration::from_secs(20)).expect("the sim runs");
+    // Commands sent before the monitor's subscription reaches the bridge
+    // are applied but never echoed to it.
+    assert!(
+        wait_until_receiving(&mut monitor, Duration::from_secs(20)),
+        "the remote monitor receives nothing"
+    );
     let summary = inject(&hosts, &endpoint, 10);
     assert_eq!(count_before(&summary, "commands"), 10, "{summary}");
     let sim = sim.wait_with_output().expect("the sim ends");

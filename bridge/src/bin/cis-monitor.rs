@@ -194,6 +194,10 @@ fn run(args: &Args) -> Result<(), MonitorError> {
                 return Err(ZenohError::new("receive", "the Zenoh subscriber closed").into())
             }
         };
+        if last_sample.is_none() {
+            // What a script waits for before it sends anything to see.
+            tracing::info!(key = %sample.key_expr(), "receiving");
+        }
         last_sample = Some(Instant::now());
         let Some((vehicle, topic)) = split_key(sample.key_expr().as_str()) else {
             continue;
