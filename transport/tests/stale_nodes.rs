@@ -14,6 +14,9 @@ use std::time::Duration;
 
 use cis_transport::stale_nodes::{remove_stale_nodes, StaleNodeReport};
 use iceoryx2::prelude::*;
+
+mod common;
+use common::setup;
 use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2_bb_posix::unique_system_id::UniqueSystemId;
 use iceoryx2_cal::static_storage::file::{
@@ -30,25 +33,6 @@ const ROLE: &str = "CIS_STALE_NODES_ROLE";
 const ROOT: &str = "CIS_STALE_NODES_ROOT";
 const PREFIX: &str = "CIS_STALE_NODES_PREFIX";
 const TEST: &str = "dead_and_unfinished_nodes_go_live_ones_stay";
-
-/// Makes `root` and `prefix` this process's global iceoryx2 config, the one
-/// iceoryx2's cleanup falls back to for a dead node whose details are gone
-/// (as they are after a failed cleanup).
-fn setup(root: &Path, prefix: &str) {
-    std::fs::create_dir_all(root).unwrap();
-    let file = root.join("iceoryx2.toml");
-    std::fs::write(
-        &file,
-        format!(
-            "[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n",
-            root.display()
-        ),
-    )
-    .unwrap();
-    let file = FilePath::new(file.as_os_str().as_bytes()).unwrap();
-    let config = Config::setup_global_config_from_file(&file).unwrap();
-    assert_eq!(config.global.prefix.as_bytes(), prefix.as_bytes());
-}
 
 /// The global config with another creation timeout.
 fn config(creation_timeout: Duration) -> Config {

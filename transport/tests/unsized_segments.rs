@@ -9,7 +9,6 @@
 //! files can be looked at exactly while other runs share the machine.
 
 use std::io::{BufRead, BufReader};
-use std::os::unix::ffi::OsStrExt;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -18,26 +17,14 @@ use std::time::Duration;
 
 use iceoryx2::prelude::*;
 
+mod common;
+use common::setup;
+
 const ROLE: &str = "CIS_UNSIZED_ROLE";
 const ROOT: &str = "CIS_UNSIZED_ROOT";
 const PREFIX: &str = "CIS_UNSIZED_PREFIX";
 const TEST: &str = "an_empty_segment_of_a_dead_creator_does_not_hang_node_creation";
 const CREATED: &str = "node created";
-
-fn setup(root: &Path, prefix: &str) {
-    std::fs::create_dir_all(root).unwrap();
-    let file = root.join("iceoryx2.toml");
-    std::fs::write(
-        &file,
-        format!(
-            "[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n",
-            root.display()
-        ),
-    )
-    .unwrap();
-    let file = FilePath::new(file.as_os_str().as_bytes()).unwrap();
-    Config::setup_global_config_from_file(&file).unwrap();
-}
 
 /// This test's segments in /dev/shm ending in `suffix`.
 fn segments(prefix: &str, suffix: &str) -> Vec<PathBuf> {
