@@ -338,7 +338,7 @@ pub fn run(
             ),
         };
         let (decision, record) = controller.plan(plan_cycle, &plan_from, &seen, cycle);
-        let brake = decision.kind == CommandKind::Brake;
+        let brake = decision.kind.brakes_the_plant();
         let (applied, applied_brake) = match timing {
             LoopTiming::Lockstep => (decision.rates, brake),
             LoopTiming::RealTime => (

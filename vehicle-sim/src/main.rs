@@ -118,9 +118,7 @@ impl Sim {
         self.remote.applied(&command, source)?;
         self.command_latency_ns = Some(monotonic_ns().saturating_sub(command.header.stamp_ns));
         self.plant.command(command.steering_rates_rad_s);
-        // Only emergency braking brakes the plant: braking while steering
-        // needs combined slip, which the model does not have.
-        self.plant.brake(command.kind == CommandKind::Brake);
+        self.plant.brake(command.kind.brakes_the_plant());
         let kind = match command.kind {
             CommandKind::Plan => "plan",
             CommandKind::Shifted => "shifted",
@@ -132,7 +130,7 @@ impl Sim {
         *self.kinds.entry(kind).or_default() += 1;
         if command.brake_request {
             self.brake_requests += 1;
-            if command.kind != CommandKind::Brake {
+            if !command.kind.brakes_the_plant() {
                 tracing::warn!(
                     cycle = command.cycle,
                     kind,
