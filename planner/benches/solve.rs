@@ -444,7 +444,11 @@ fn describe(record: &cis_core::wire::DecisionRecord) -> String {
                 .peak_slip_deg
                 .map(|p| format!(" {p:.3} deg"))
                 .unwrap_or_default();
-            format!("{:?} {:?}{peak} {} it", c.side, c.status, c.iterations)
+            let solve_ms = c.solve_ns as f64 * 1e-6;
+            format!(
+                "{:?} {:?}{peak} {} it {solve_ms:.1} ms",
+                c.side, c.status, c.iterations
+            )
         })
         .collect::<Vec<_>>()
         .join(", ");

@@ -84,6 +84,8 @@ pub struct MpcController {
     deadline: Option<Duration>,
     /// The configured cold-solve time budget, before any cap.
     cold_time_budget: Option<Duration>,
+    /// The decision's cap on this cycle's solving, recovery included.
+    cap: Option<Duration>,
     /// The commands' history, the actuator's replay and the estimates.
     estimator: PlantEstimator,
 }
@@ -101,6 +103,7 @@ impl MpcController {
         let cold_time_budget = options.time_budget.cold;
         Self {
             cold_time_budget,
+            cap: None,
             planner,
             last_verified: None,
             last_iterate: None,
@@ -195,13 +198,20 @@ impl MpcController {
         estimation.friction || estimation.yaw_inertia || estimation.lag
     }
 
-    /// Caps the cold solve's time budget (`None`: the configured budget).
+    /// Caps the cycle's cold solving (`None`: the configured budget): the
+    /// cold solve's time budget, and a recovery solve after it gets only
+    /// what the cap leaves (none below [`MIN_RECOVERY_BUDGET`]).
     pub fn cap_cold_time_budget(&mut self, cap: Option<Duration>) {
-        let budget = match (self.cold_time_budget, cap) {
+        self.cap = cap;
+        self.planner
+            .set_cold_time_budget(self.capped_cold_budget(cap));
+    }
+
+    fn capped_cold_budget(&self, cap: Option<Duration>) -> Option<Duration> {
+        match (self.cold_time_budget, cap) {
             (Some(own), Some(cap)) => Some(own.min(cap)),
             (own, cap) => own.or(cap),
-        };
-        self.planner.set_cold_time_budget(budget);
+        }
     }
 
     /// Bounds each solve's time (the cycle's deadline).
@@ -538,12 +548,27 @@ impl MpcController {
             },
             None => None,
         };
+        // Under the decision's cap the recovery is an anytime solve in what
+        // the cap leaves: the candidate's answer must not wait for it.
+        let cap_left = match self.cap {
+            Some(cap) => match cap.checked_sub(started.elapsed()) {
+                Some(left) if left >= MIN_RECOVERY_BUDGET => Some(left),
+                _ => return false,
+            },
+            None => None,
+        };
         let guess = shifted_guess(&self.last_recovery, cycle)
             .or_else(|| previous(&self.last_verified, cycle).map(|p| shift_controls(p, 1)))
             .unwrap_or_else(|| self.planner.steer_back_guess(state, tube));
         self.planner.set_max_solve_time(budget);
+        if cap_left.is_some() {
+            self.planner
+                .set_cold_time_budget(self.capped_cold_budget(cap_left));
+        }
         let result = self.planner.solve_recovery(state, tube, &guess);
         self.planner.set_max_solve_time(self.deadline);
+        self.planner
+            .set_cold_time_budget(self.capped_cold_budget(self.cap));
         match result {
             Ok(plan) => {
                 self.command_plan(decision, plan, cycle);

@@ -164,6 +164,7 @@ fn the_decision_cap_cuts_each_candidates_cold_solve_only_while_several_are_open(
     assert_eq!(decided.record.candidates.len(), 2);
     for c in &decided.record.candidates {
         assert_eq!(c.status, PlanStatus::TimeBudgetSpent, "{c:?}");
+        assert_eq!(c.iterations, 1, "{c:?}");
     }
     // Without the cap the same cycle converges on both sides.
     let mut uncapped = decider();
@@ -181,4 +182,36 @@ fn the_decision_cap_cuts_each_candidates_cold_solve_only_while_several_are_open(
     let c = &decided.record.candidates[0];
     assert_eq!(c.status, PlanStatus::Converged, "{c:?}");
     assert!((c.peak_slip_deg.unwrap() - 2.534).abs() < 0.01, "{c:?}");
+}
+
+#[test]
+fn the_decision_cap_bounds_a_candidates_recovery_too() {
+    use cis_core::state::Y;
+    let both = [LaneChangeSide::Outside, LaneChangeSide::Inside];
+    let (message, mut state) = message(55.0, &both);
+    // 4 m towards the outside: in the outside lane, so outside the inside
+    // candidate's tube. Its full problem cannot start, and only a recovery
+    // solve can give it a plan.
+    state[Y] += 4.0;
+    let inside = |decided: &cis_planner::decider::DecidedCycle| {
+        decided
+            .record
+            .candidates
+            .iter()
+            .find(|c| c.side == CandidateSide::Inside)
+            .copied()
+            .unwrap()
+    };
+    // Uncapped, the recovery runs and its iterations count for the side.
+    let mut uncapped = decider();
+    let decided = uncapped.cycle(0, &state, &message);
+    let c = inside(&decided);
+    assert!(!c.verified && c.iterations > 0, "{c:?}");
+    // Under a cap already spent when the full problem fails, no recovery
+    // starts: the candidate's answer does not wait for it.
+    let mut capped = decider();
+    capped.set_decision_time_budget(Some(std::time::Duration::from_nanos(1)));
+    let decided = capped.cycle(0, &state, &message);
+    let c = inside(&decided);
+    assert_eq!(c.iterations, 0, "{c:?}");
 }

@@ -82,7 +82,7 @@ pub struct SolveStops {
 impl SolveStops {
     /// The stop that applies before iteration `done + 1`: the budget only
     /// after one iteration, so that a slow start still moves.
-    fn first_passed(&self, now: Instant, done: usize) -> Option<SqpStatus> {
+    pub(super) fn first_passed(&self, now: Instant, done: usize) -> Option<SqpStatus> {
         if self.deadline.is_some_and(|d| now >= d) {
             Some(SqpStatus::DeadlineExceeded)
         } else if done > 0 && self.budget.is_some_and(|b| now >= b) {
@@ -335,7 +335,8 @@ impl Sqp {
                         merit - (trial_s + self.penalty * trial_violation) >= required
                     });
             if accepted.is_none() {
-                accepted = self.second_order_correction(data, u, s, merit - required, peak_bounds);
+                accepted =
+                    self.second_order_correction(data, u, s, merit - required, peak_bounds, stops);
                 if accepted.is_some() {
                     info.corrections += 1;
                 }

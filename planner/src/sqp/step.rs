@@ -2,8 +2,9 @@
 //! second-order correction, the plateau watch, and accepting a step.
 
 use super::qp::{self, QpError};
-use super::{Sqp, SqpInfo};
+use super::{SolveStops, Sqp, SqpInfo};
 use crate::ocp::eval::{self, ProblemData};
+use std::time::Instant;
 
 impl Sqp {
     /// Once feasible, a penalty raised to get there comes down to what the
@@ -217,6 +218,7 @@ impl Sqp {
         s: f64,
         merit_to_beat: f64,
         peak_bounds: (f64, f64),
+        stops: SolveStops,
     ) -> Option<(f64, f64)> {
         let nc = self.layout.controls;
         let n = nc + 2;
@@ -224,6 +226,12 @@ impl Sqp {
         let mut result = None;
         let mut last_merit = f64::INFINITY;
         for _ in 0..self.settings.max_corrections {
+            // Corrections are optional work: a spent budget or a passed
+            // deadline ends them, so the solve stops at the next iteration
+            // instead of one iteration's worth of QPs later.
+            if stops.first_passed(Instant::now(), 1).is_some() {
+                break;
+            }
             // The step and trial point of the last try, the full step's first.
             let trial_s = s + self.step[nc];
             for (i, row) in self.rows.relaxed.iter().enumerate() {
