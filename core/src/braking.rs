@@ -3,10 +3,14 @@
 //! is to steer only when it does not ("inside the safe braking distance").
 //!
 //! Model: after a dead time (the brake's build-up; a linear build-up over
-//! `T` is, to first order, a dead time of `T/2`) the car decelerates at a
-//! constant `fraction * mu * g` along its lane until it stops or matches
-//! the obstacle's speed. The obstacle keeps a constant speed along the same
-//! lane. Straight-line braking only: no combined braking and cornering.
+//! `T` is, to first order, a dead time of `T/2`) the car decelerates along
+//! its lane until it stops or matches the obstacle's speed. The obstacle
+//! keeps a constant speed along the same lane. On a straight lane the
+//! deceleration is `A = fraction * mu * g`. On a curve of curvature `k` the
+//! tires first hold the car on the lane (`k u^2` of lateral acceleration)
+//! and brake with what the friction circle leaves, `sqrt(A^2 - (k u^2)^2)`
+//! (lateral demand first, as the plant's brakes do): less at speed, the
+//! full `A` as the car slows.
 
 use serde::{Deserialize, Serialize};
 
@@ -92,9 +96,33 @@ impl BrakingModel {
         Self::new(braking_friction(params), deceleration_fraction, delay_s)
     }
 
-    /// The constant deceleration once the brakes are on, m/s^2.
+    /// The deceleration once the brakes are on, on a straight lane, m/s^2.
     pub fn deceleration_m_s2(&self) -> f64 {
         self.deceleration_fraction * self.friction_mu * GRAVITY_M_S2
+    }
+
+    /// The deceleration at `speed_m_s` on a lane of curvature
+    /// `curvature_1_m` (either sign), m/s^2: what the friction circle
+    /// leaves once the lane's lateral acceleration is held; 0 when the
+    /// curve takes all of it.
+    pub fn deceleration_on_curve_m_s2(&self, speed_m_s: f64, curvature_1_m: f64) -> f64 {
+        let full = self.deceleration_m_s2();
+        let lateral = curvature_1_m.abs() * speed_m_s * speed_m_s;
+        (full * full - lateral * lateral).max(0.0).sqrt()
+    }
+
+    /// The friction under which brakes using `fraction` of it decelerate
+    /// at `deceleration_m_s2` on a curve of curvature `curvature_1_m` at
+    /// `speed_m_s`: the friction circle inverted, what a measured
+    /// deceleration says of the road.
+    pub fn friction_for_deceleration_on_curve(
+        deceleration_m_s2: f64,
+        speed_m_s: f64,
+        curvature_1_m: f64,
+        fraction: f64,
+    ) -> f64 {
+        let lateral = curvature_1_m.abs() * speed_m_s * speed_m_s;
+        deceleration_m_s2.hypot(lateral) / (fraction * GRAVITY_M_S2)
     }
 
     /// Distance from the decision to standstill from `speed_m_s`, m: the
@@ -117,11 +145,56 @@ impl BrakingModel {
         Ok(self.closing(speed_m_s, obstacle_speed_m_s))
     }
 
+    /// [`Self::closing_distance_m`] on a lane of curvature `curvature_1_m`
+    /// (either sign; 0 = straight), m; infinite where the curve leaves the
+    /// brakes nothing at this speed.
+    pub fn closing_distance_on_curve_m(
+        &self,
+        speed_m_s: f64,
+        obstacle_speed_m_s: f64,
+        curvature_1_m: f64,
+    ) -> Result<f64, BrakingError> {
+        check_speed("speed_m_s", speed_m_s)?;
+        check_speed("obstacle_speed_m_s", obstacle_speed_m_s)?;
+        check("curvature_1_m", curvature_1_m, true, "must be finite (1/m)")?;
+        Ok(self.closing_on_curve(speed_m_s, obstacle_speed_m_s, curvature_1_m))
+    }
+
     fn closing(&self, speed_m_s: f64, obstacle_speed_m_s: f64) -> f64 {
         // In the obstacle's frame the car closes at the speed difference and
         // the deceleration is the same: the minimum gap comes when it is 0.
         let closing_m_s = (speed_m_s - obstacle_speed_m_s).max(0.0);
         closing_m_s * self.delay_s + closing_m_s * closing_m_s / (2.0 * self.deceleration_m_s2())
+    }
+
+    /// The gap's fall from `u0` down to the obstacle's speed `v`, with
+    /// `a(u) = sqrt(A^2 - k^2 u^4)`: the delay's part plus
+    /// `int_v^u0 (u - v) / a(u) du`. The `u / a` part has a closed form
+    /// (`w = u^2`: `asin(k w / A) / 2k`); the `v / a` part, smooth while
+    /// `k u0^2 < A`, is integrated by Simpson's rule.
+    fn closing_on_curve(&self, u0: f64, v: f64, curvature_1_m: f64) -> f64 {
+        let k = curvature_1_m.abs();
+        if k == 0.0 || u0 <= v {
+            return self.closing(u0, v);
+        }
+        let full = self.deceleration_m_s2();
+        if k * u0 * u0 >= full {
+            return f64::INFINITY;
+        }
+        let travelled = ((k * u0 * u0 / full).asin() - (k * v * v / full).asin()) / (2.0 * k);
+        let mut time_s = 0.0;
+        if v > 0.0 {
+            const INTERVALS: usize = 64;
+            let h = (u0 - v) / INTERVALS as f64;
+            let inverse = |u: f64| 1.0 / self.deceleration_on_curve_m_s2(u, k);
+            let mut sum = inverse(v) + inverse(u0);
+            for i in 1..INTERVALS {
+                let weight = if i % 2 == 1 { 4.0 } else { 2.0 };
+                sum += weight * inverse(v + i as f64 * h);
+            }
+            time_s = sum * h / 3.0;
+        }
+        (u0 - v) * self.delay_s + travelled - v * time_s
     }
 }
 
@@ -153,6 +226,9 @@ pub struct Encounter {
     pub speed_m_s: f64,
     /// The obstacle's constant speed along the same lane, m/s, >= 0.
     pub obstacle_speed_m_s: f64,
+    /// The lane's curvature, 1/m (either sign; 0 = straight).
+    #[serde(default)]
+    pub lane_curvature_1_m: f64,
 }
 
 /// Whether braking alone avoids the obstacle, and by how much.
@@ -167,6 +243,7 @@ pub struct BrakingVerdict {
     pub closing_distance_m: f64,
     /// Distance from the decision to standstill, m.
     pub stopping_distance_m: f64,
+    /// The deceleration at the encounter's speed on its lane, m/s^2.
     pub deceleration_m_s2: f64,
 }
 
@@ -181,15 +258,19 @@ pub fn braking_avoids(
         true,
         "must be finite (metres along the lane)",
     )?;
-    let closing_distance_m =
-        model.closing_distance_m(encounter.speed_m_s, encounter.obstacle_speed_m_s)?;
+    let curvature = encounter.lane_curvature_1_m;
+    let closing_distance_m = model.closing_distance_on_curve_m(
+        encounter.speed_m_s,
+        encounter.obstacle_speed_m_s,
+        curvature,
+    )?;
     let margin_m = encounter.gap_m - closing_distance_m;
     Ok(BrakingVerdict {
         avoids: margin_m > 0.0,
         margin_m,
         closing_distance_m,
-        stopping_distance_m: model.closing(encounter.speed_m_s, 0.0),
-        deceleration_m_s2: model.deceleration_m_s2(),
+        stopping_distance_m: model.closing_on_curve(encounter.speed_m_s, 0.0, curvature),
+        deceleration_m_s2: model.deceleration_on_curve_m_s2(encounter.speed_m_s, curvature),
     })
 }
 
@@ -248,6 +329,7 @@ mod tests {
                 gap_m: 40.0,
                 speed_m_s: 35.0,
                 obstacle_speed_m_s: 15.0,
+                lane_curvature_1_m: 0.0,
             },
         )
         .unwrap();
@@ -260,12 +342,78 @@ mod tests {
                 gap_m: 40.0,
                 speed_m_s: 35.0,
                 obstacle_speed_m_s: 0.0,
+                lane_curvature_1_m: 0.0,
             },
         )
         .unwrap();
         assert!(!stationary.avoids);
         assert!(close(stationary.margin_m, 40.0 - 95.546, 1e-3));
         assert!(close(stationary.stopping_distance_m, 95.546, 1e-3));
+    }
+
+    /// The gap's fall by stepping `du/dt = -a(u)`, `ds/dt = u - v` at 0.1 ms
+    /// (midpoint rule): an independent check of the closed form and Simpson.
+    fn stepped_closing(model: &BrakingModel, u0: f64, v: f64, k: f64) -> f64 {
+        let h = 1e-4;
+        let (mut u, mut s) = (u0, (u0 - v) * model.delay_s);
+        while u > v {
+            let mid = u - 0.5 * h * model.deceleration_on_curve_m_s2(u, k);
+            let next = u - h * model.deceleration_on_curve_m_s2(mid, k);
+            if next <= v {
+                // The last part step, to where u reaches v.
+                let fraction = (u - v) / (u - next);
+                s += fraction * h * 0.5 * (u - v);
+                break;
+            }
+            s += h * (mid - v);
+            u = next;
+        }
+        s
+    }
+
+    #[test]
+    fn on_a_curve_the_brakes_get_what_the_lane_leaves() {
+        let model = BrakingModel::new(0.8, 1.0, 0.2).unwrap();
+        // Straight: the textbook values.
+        let straight = model.closing_distance_on_curve_m(35.0, 0.0, 0.0).unwrap();
+        assert!(close(straight, 85.046, 1e-3), "{straight}");
+        // r = 500 m: 2.45 of 7.848 m/s^2 hold the car on the lane at 35 m/s.
+        let k = 1.0 / 500.0;
+        assert!(close(
+            model.deceleration_on_curve_m_s2(35.0, -k),
+            (7.848f64.powi(2) - 2.45f64.powi(2)).sqrt(),
+            1e-9
+        ));
+        for (u0, v, k) in [
+            (35.0, 0.0, 1.0 / 500.0),
+            (35.0, 0.0, -1.0 / 250.0),
+            (35.0, 15.0, 1.0 / 250.0),
+            (30.0, 20.0, 1.0 / 500.0),
+        ] {
+            let d = model.closing_distance_on_curve_m(u0, v, k).unwrap();
+            let stepped = stepped_closing(&model, u0, v, k);
+            assert!(
+                close(d, stepped, 1e-3),
+                "{u0} {v} {k}: {d} against {stepped}"
+            );
+            assert!(d > model.closing_distance_m(u0, v).unwrap(), "{u0} {v} {k}");
+        }
+        // A curve taken beyond the tires' limit leaves nothing to brake with.
+        let limit = model.closing_distance_on_curve_m(35.0, 0.0, 1.001 * 7.848 / (35.0 * 35.0));
+        assert_eq!(limit.unwrap(), f64::INFINITY);
+        let error = model
+            .closing_distance_on_curve_m(35.0, 0.0, f64::NAN)
+            .unwrap_err();
+        assert_eq!(error.name, "curvature_1_m");
+    }
+
+    #[test]
+    fn a_deceleration_measured_on_a_curve_gives_back_the_friction() {
+        let model = BrakingModel::new(0.7, 1.0, 0.0).unwrap();
+        let k = 1.0 / 250.0;
+        let a = model.deceleration_on_curve_m_s2(30.0, k);
+        let friction = BrakingModel::friction_for_deceleration_on_curve(a, 30.0, k, 1.0);
+        assert!(close(friction, 0.7, 1e-12), "{friction}");
     }
 
     #[test]
@@ -278,6 +426,7 @@ mod tests {
                     gap_m,
                     speed_m_s: 20.0,
                     obstacle_speed_m_s: 0.0,
+                    lane_curvature_1_m: 0.0,
                 },
             )
             .unwrap()
@@ -309,6 +458,7 @@ mod tests {
                 gap_m: f64::INFINITY,
                 speed_m_s: 35.0,
                 obstacle_speed_m_s: 0.0,
+                lane_curvature_1_m: 0.0,
             },
         )
         .unwrap_err();

@@ -65,6 +65,21 @@ pub fn derivative_and_jacobian(
     (rate, a)
 }
 
+/// The longitudinal force the tires have left at `state`, summed over the
+/// axles, N: each axle's friction circle less its lateral force,
+/// `sqrt((mu F_z)^2 - F_y^2)` (the lateral demand first). On a straight
+/// run it is the whole `mu F_z` of both axles.
+pub fn longitudinal_grip_left_n(params: &VehicleParams, state: &StateVector) -> f64 {
+    axle_forces(params, state)
+        .iter()
+        .map(|axle| {
+            (axle.peak_n * axle.peak_n - axle.tire_n * axle.tire_n)
+                .max(0.0)
+                .sqrt()
+        })
+        .sum()
+}
+
 fn axle_forces(params: &VehicleParams, state: &StateVector) -> [AxleForce; 2] {
     [
         axle_force(
@@ -137,6 +152,9 @@ pub fn slip_angle_gradient(state: &StateVector, axle_position_m: f64, steer: usi
 /// Lateral axle force projected on the body y axis (`F_y cos(delta)`), with
 /// its partial derivatives.
 struct AxleForce {
+    /// The tire's own lateral force `F_y` and its friction limit `mu F_z`, N.
+    tire_n: f64,
+    peak_n: f64,
     lateral_n: f64,
     d_du: f64,
     d_dv: f64,
@@ -170,6 +188,8 @@ fn axle_force(
     let d_ratio_ddelta = -1.0 - ratio * ratio;
     let d_lat_dv = d_force_d_ratio * d_ratio_dlat * cos_d;
     AxleForce {
+        tire_n: force,
+        peak_n: peak,
         lateral_n: force * cos_d,
         d_du: d_force_d_ratio * d_ratio_du * cos_d,
         d_dv: d_lat_dv,

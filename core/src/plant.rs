@@ -6,21 +6,21 @@
 //! `vehicle-sim` process and in-process closed loops run this plant.
 //!
 //! Braking: an emergency-braking command applies the brakes, which after
-//! their dead time decelerate the car at a share of its true tires'
-//! friction until it stands still (the braking check's model, with the
-//! true friction in place of the assumed one). Straight-line braking only:
-//! the tires' lateral forces keep their full grip (no combined slip), which
-//! is optimistic while the car corners. The 3-DoF model divides by the
+//! their dead time decelerate the car until it stands still. Each axle
+//! brakes with what its true tire's friction circle leaves beside its
+//! lateral force (the lateral demand first: the steering keeps its grip,
+//! as an ABS that keeps the wheels turning does), times the brakes' share:
+//! on a straight run the braking check's deceleration with the true
+//! friction, less while the car corners. The 3-DoF model divides by the
 //! speed and grows stiff as it falls, so below [`STANDSTILL_M_S`] the car
 //! counts as stopped and is held where it is.
 
 use serde::{Deserialize, Serialize};
 
 use crate::actuator::LagStep;
-use crate::braking::{braking_friction, DEFAULT_DELAY_S};
-use crate::params::GRAVITY_M_S2;
-use crate::rk4;
+use crate::braking::DEFAULT_DELAY_S;
 use crate::state::{StateVector, SteeringRates, DELTA_F, DELTA_R, OMEGA, U, V};
+use crate::{model, rk4};
 use crate::{SteeringLimits, VehicleParams};
 
 /// The steering actuator of the plant, per axle `[front, rear]`.
@@ -130,8 +130,6 @@ pub struct Plant {
     last_command_s: Option<f64>,
     /// Since when the brakes are applied, s (none: released).
     braking_since_s: Option<f64>,
-    /// The brakes' full deceleration, m/s^2.
-    deceleration_m_s2: f64,
     stopped: bool,
     pub counters: PlantCounters,
 }
@@ -148,9 +146,6 @@ impl Plant {
             actual_rates: [0.0, 0.0],
             last_command_s: None,
             braking_since_s: None,
-            deceleration_m_s2: settings.brakes.deceleration_fraction
-                * braking_friction(&settings.params)
-                * GRAVITY_M_S2,
             stopped: false,
             settings,
             counters: PlantCounters::default(),
@@ -286,12 +281,20 @@ impl Plant {
             }
         }
         self.actual_rates = end_rates;
+        // The step's braking force: what the friction circles leave at its start.
+        let deceleration_m_s2 = if braking {
+            self.settings.brakes.deceleration_fraction
+                * model::longitudinal_grip_left_n(&self.settings.params, &self.state)
+                / self.settings.params.mass_kg
+        } else {
+            0.0
+        };
         self.state = rk4::step(&self.settings.params, &self.state, &rates, h);
         self.time_s += h;
         if braking {
             // The model holds u constant: the brakes change it between steps.
             self.counters.braking_steps += 1;
-            self.state[U] -= self.deceleration_m_s2 * h;
+            self.state[U] -= deceleration_m_s2 * h;
             if self.state[U] <= STANDSTILL_M_S {
                 self.state[U] = STANDSTILL_M_S;
                 self.state[V] = 0.0;
@@ -493,6 +496,39 @@ mod tests {
         assert_eq!(*plant.state(), held, "a stopped car moved");
         assert_eq!(held[U], STANDSTILL_M_S);
         assert!(plant.counters.braking_steps > 3000);
+    }
+
+    #[test]
+    fn a_cornering_car_brakes_with_what_its_friction_circles_leave() {
+        // Steady cornering at 35 m/s on r = 500 m: each axle's lateral force
+        // is its load times 2.45 m/s^2, so the brakes get
+        // sqrt(7.848^2 - 2.45^2) m/s^2, the braking check's figure on that
+        // curve, not the straight-line 7.848.
+        let mut plant = Plant::new(PlantSettings::default(), cornering());
+        plant.brake(true);
+        plant.advance(DEFAULT_DELAY_S);
+        let before = plant.state()[U];
+        plant.advance(0.001);
+        let measured = (before - plant.state()[U]) / 0.001;
+        let model =
+            crate::braking::BrakingModel::for_vehicle(&VehicleParams::default(), 1.0, 0.0).unwrap();
+        let on_curve = model.deceleration_on_curve_m_s2(before, 1.0 / 500.0);
+        assert!(
+            (measured - on_curve).abs() < 0.01 * on_curve,
+            "{measured} against {on_curve} m/s^2"
+        );
+        assert!(on_curve < model.deceleration_m_s2() - 0.3, "{on_curve}");
+        // Straight ahead the whole circle brakes.
+        let mut start = [0.0; crate::state::NX];
+        start[U] = 35.0;
+        let mut plant = Plant::new(PlantSettings::default(), start);
+        plant.brake(true);
+        plant.advance(DEFAULT_DELAY_S + 0.001);
+        let measured = (35.0 - plant.state()[U]) / 0.001;
+        assert!(
+            (measured - model.deceleration_m_s2()).abs() < 1e-9,
+            "{measured}"
+        );
     }
 
     #[test]

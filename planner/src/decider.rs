@@ -324,6 +324,7 @@ impl Decider {
                 gap_m,
                 speed_m_s,
                 obstacle_speed_m_s: track.speed_m_s.max(0.0),
+                lane_curvature_1_m: host_lane(message).curvature_1_m(),
             },
         )
         .ok()
@@ -351,7 +352,7 @@ impl Decider {
         if self.braking_latched {
             let measured = self
                 .watch
-                .measured_model(cycle, state[U])
+                .measured_model(cycle, state[U], host_lane(message).curvature_1_m())
                 .and_then(|model| self.verdict_with(&model, cycle, state, message));
             match measured {
                 Some(verdict) if !verdict.avoids => {

@@ -71,9 +71,15 @@ fn a_far_obstacle_is_braked_for_without_a_lane_change() {
     assert_eq!(decided.command.kind, CommandKind::Brake);
     assert!(decided.command.brake_request);
     assert_eq!(decided.command.rates, [0.0, 0.0]);
-    // 100 - 2.46 m to the bumper, 85.05 m needed at 35 m/s, mu 0.8, 0.2 s.
+    // 100 - 2.46 m to the bumper; at 35 m/s, mu 0.8, 0.2 s on the r = 500 m
+    // curve, 7 m + 250 asin(35^2 / (500 * 7.848)) m = 86.38 m needed
+    // (85.05 m on a straight road).
     let margin = decided.record.braking_margin_m.unwrap();
-    assert!((margin - (100.0 - 2.46 - 85.046)).abs() < 0.01, "{margin}");
+    let needed_m = 7.0 + 250.0 * (1225.0f64 / (500.0 * 0.8 * 9.81)).asin();
+    assert!(
+        (margin - (100.0 - 2.46 - needed_m)).abs() < 0.01,
+        "{margin}"
+    );
     assert!(decided.record.candidates.is_empty(), "nothing solved");
 }
 

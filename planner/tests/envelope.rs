@@ -18,12 +18,19 @@ fn the_seed_point_is_inside_the_braking_distance_but_steering_is_feasible() {
     let mut planner = setup.planner(false).expect("planner");
     let road = (Some(500.0), LaneChangeSide::Outside);
     let cell = solve_cell(&mut planner, &setup, road, 55.0, 35.0).expect("cell");
-    // Braking alone does not avoid it: 0.2 s at 35 m/s plus 35^2 / (2 * 0.8 * 9.81)
-    // is 85.05 m, from a front bumper 2.46 m ahead of the CG.
+    // Braking alone does not avoid it: 0.2 s at 35 m/s plus, with w = u^2
+    // and A = 0.8 * 9.81, asin(w / (500 A)) * 500 / 2 m on the curve (the
+    // lane's lateral acceleration first), from a front bumper 2.46 m
+    // ahead of the CG.
     assert!(!cell.braking.avoids, "{:?}", cell.braking);
-    let needed_m = 35.0 * DEFAULT_DELAY_S + 35.0 * 35.0 / (2.0 * 0.8 * 9.81);
+    let full = 0.8 * 9.81;
+    let needed_m = 35.0 * DEFAULT_DELAY_S + (35.0f64 * 35.0 / (500.0 * full)).asin() * 250.0;
     assert!((cell.braking.margin_m - (55.0 - 2.46 - needed_m)).abs() < 1e-9);
-    assert!(braking_boundary_m(&setup, 35.0).unwrap() > 55.0);
+    assert!(braking_boundary_m(&setup, Some(500.0), 35.0).unwrap() > 55.0);
+    // More than on a straight road (7 + 78.05 m).
+    let straight_m = braking_boundary_m(&setup, None, 35.0).unwrap();
+    assert!((straight_m - (2.46 + 85.046)).abs() < 1e-3, "{straight_m}");
+    assert!(needed_m > straight_m - 2.46 + 1.0, "{needed_m}");
     // Steering is: the verifier accepts the plan, below the paper's "about 3 degrees".
     assert!(cell.feasible, "{cell:?}");
     let peak = cell.peak_slip_deg.expect("a verified plan's peak");
@@ -37,13 +44,20 @@ fn a_far_obstacle_is_avoided_by_braking() {
     let road = (Some(500.0), LaneChangeSide::Outside);
     let cell = solve_cell(&mut planner, &setup, road, 100.0, 20.0).expect("cell");
     assert!(cell.braking.avoids, "{:?}", cell.braking);
-    // 100 - 2.46 - (20 * 0.2 + 400 / 15.696) = 68.06 m to spare.
+    // 100 - 2.46 - (20 * 0.2 + 250 asin(400 / (500 * 7.848))) = 68.01 m to
+    // spare (68.06 m on a straight road: at 20 m/s the curve takes little).
+    let needed_m = 4.0 + (400.0f64 / (500.0 * 0.8 * 9.81)).asin() * 250.0;
     assert!(
-        (cell.braking.margin_m - 68.056).abs() < 1e-3,
+        (cell.braking.margin_m - (100.0 - 2.46 - needed_m)).abs() < 1e-9,
         "{:?}",
         cell.braking
     );
-    assert!(braking_boundary_m(&setup, 20.0).unwrap() < 100.0);
+    assert!(
+        (cell.braking.margin_m - 68.01).abs() < 0.01,
+        "{:?}",
+        cell.braking
+    );
+    assert!(braking_boundary_m(&setup, Some(500.0), 20.0).unwrap() < 100.0);
 }
 
 #[test]

@@ -211,12 +211,13 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
         "5",
     );
     assert_eq!(run.audit.len(), 51, "{}", run.context());
-    // Braking avoids it when decided (100 - 2.46 m against 85.05 m), and
-    // the decision then holds.
+    // Braking avoids it when decided (100 - 2.46 m against 86.38 m on the
+    // r = 500 m curve: 85.05 m on a straight road, the lane's lateral
+    // acceleration first), and the decision then holds.
     let margin = run.audit[0]["decision"]["braking_margin_m"]
         .as_f64()
         .unwrap();
-    assert!((margin - 12.49).abs() < 0.01, "{margin}");
+    assert!((margin - 11.17).abs() < 0.01, "{margin}");
     for line in &run.audit {
         assert_eq!(line["decision"]["decision"], "brake", "{line}");
         assert_eq!(line["kind"], "brake", "{line}");
@@ -241,11 +242,17 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
         cis_core::plant::STANDSTILL_M_S,
         "not stopped"
     );
+    // On the seed's r = 500 m curve the lane's lateral acceleration comes
+    // first: the time is the integral of du / a(u) down to the standstill.
     let braking_s = run.trajectory["braking_s"].as_f64().unwrap();
-    let deceleration = BrakingModel::for_vehicle(&VehicleParams::default(), 1.0, 0.2)
-        .unwrap()
-        .deceleration_m_s2();
-    let expected_s = (35.0 - cis_core::plant::STANDSTILL_M_S) / deceleration;
+    let model = BrakingModel::for_vehicle(&VehicleParams::default(), 1.0, 0.2).unwrap();
+    let (from, to, steps) = (cis_core::plant::STANDSTILL_M_S, 35.0, 1000);
+    let du = (to - from) / steps as f64;
+    let expected_s: f64 = (0..steps)
+        .map(|i| du / model.deceleration_on_curve_m_s2(from + (i as f64 + 0.5) * du, 1.0 / 500.0))
+        .sum();
+    let straight_s = (to - from) / model.deceleration_m_s2();
+    assert!(expected_s > straight_s + 0.02, "{expected_s} {straight_s}");
     assert!(
         (braking_s - expected_s).abs() < 0.02,
         "braked {braking_s} s, {expected_s} s expected"

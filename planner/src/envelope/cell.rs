@@ -68,10 +68,23 @@ impl CellSetup {
 }
 
 /// The closest obstacle distance (from the CG, along the lane) at which
-/// braking alone still avoids a stationary obstacle at `speed_m_s`, m.
-pub fn braking_boundary_m(setup: &CellSetup, speed_m_s: f64) -> Result<f64, BrakingError> {
-    let stopping_m = setup.braking.stopping_distance_m(speed_m_s)?;
+/// braking alone still avoids a stationary obstacle at `speed_m_s`, m, on
+/// a lane of radius `radius_m` (`None`: straight; the curve leaves the
+/// brakes less grip at speed).
+pub fn braking_boundary_m(
+    setup: &CellSetup,
+    radius_m: Option<f64>,
+    speed_m_s: f64,
+) -> Result<f64, BrakingError> {
+    let stopping_m =
+        setup
+            .braking
+            .closing_distance_on_curve_m(speed_m_s, 0.0, curvature_1_m(radius_m))?;
     Ok(setup.front_bumper_m() + stopping_m)
+}
+
+fn curvature_1_m(radius_m: Option<f64>) -> f64 {
+    radius_m.map_or(0.0, |r| 1.0 / r)
 }
 
 /// A cell the grid's checks should have refused, named by its field.
@@ -99,6 +112,7 @@ pub fn solve_cell(
             gap_m: distance_m - setup.front_bumper_m(),
             speed_m_s,
             obstacle_speed_m_s: 0.0,
+            lane_curvature_1_m: curvature_1_m(road.0),
         },
     )?;
     let mut cell = CellResult {

@@ -128,8 +128,6 @@ struct Report<'a> {
     braking: &'a cis_core::braking::BrakingModel,
     /// From the CG to the front bumper, m: braking must stop the bumper.
     front_bumper_m: f64,
-    /// The braking-only boundary per grid speed, m (obstacle distance from the CG).
-    braking_boundary_m: Vec<f64>,
     jobs: usize,
     elapsed_s: f64,
     maps: Vec<MapReport<'a>>,
@@ -140,6 +138,9 @@ struct MapReport<'a> {
     #[serde(flatten)]
     key: MapKey,
     svg: String,
+    /// The braking-only boundary per grid speed on this map's road, m
+    /// (obstacle distance from the CG).
+    braking_boundary_m: Vec<f64>,
     cells: &'a [CellResult],
 }
 
@@ -261,15 +262,16 @@ fn write_outputs(
     jobs: usize,
     elapsed_s: f64,
 ) -> anyhow::Result<()> {
-    let boundary_m = grid
-        .speeds_m_s
-        .iter()
-        .map(|&v| braking_boundary_m(setup, v))
-        .collect::<Result<Vec<f64>, _>>()?;
-    let curve = boundary_curve(setup, grid)?;
     let seed = RoadSpec::default();
     let mut reports = Vec::new();
     for map in results {
+        let radius_m = map.key.radius_m;
+        let boundary_m = grid
+            .speeds_m_s
+            .iter()
+            .map(|&v| braking_boundary_m(setup, radius_m, v))
+            .collect::<Result<Vec<f64>, _>>()?;
+        let curve = boundary_curve(setup, radius_m, grid)?;
         let svg = format!("envelope-{}.svg", map.key.slug());
         let title = format!(
             "CIS envelope: {} change, {}, {} steering",
@@ -299,6 +301,7 @@ fn write_outputs(
         reports.push(MapReport {
             key: map.key,
             svg,
+            braking_boundary_m: boundary_m,
             cells: &map.cells,
         });
     }
@@ -307,7 +310,6 @@ fn write_outputs(
         solver: setup.options.solver,
         braking: &setup.braking,
         front_bumper_m: setup.front_bumper_m(),
-        braking_boundary_m: boundary_m,
         jobs,
         elapsed_s,
         maps: reports,
@@ -325,7 +327,11 @@ fn write_outputs(
 
 /// The braking-only boundary, finely sampled over the map's speeds and
 /// cut where it leaves the map's distances.
-fn boundary_curve(setup: &CellSetup, grid: &Grid) -> Result<Vec<(f64, f64)>, BrakingError> {
+fn boundary_curve(
+    setup: &CellSetup,
+    radius_m: Option<f64>,
+    grid: &Grid,
+) -> Result<Vec<(f64, f64)>, BrakingError> {
     let half = |v: &[f64]| match v {
         [a, b, ..] => (b - a) / 2.0,
         _ => 1.0,
@@ -341,7 +347,7 @@ fn boundary_curve(setup: &CellSetup, grid: &Grid) -> Result<Vec<(f64, f64)>, Bra
     let mut curve = Vec::with_capacity(SAMPLES + 1);
     for k in 0..=SAMPLES {
         let v = (lo + (hi - lo) * k as f64 / SAMPLES as f64).max(0.0);
-        let d = braking_boundary_m(setup, v)?;
+        let d = braking_boundary_m(setup, radius_m, v)?;
         if (x_min..=x_max).contains(&d) {
             curve.push((d, v));
         }
