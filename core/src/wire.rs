@@ -176,15 +176,6 @@ pub enum CommandKind {
     Brake,
 }
 
-impl CommandKind {
-    /// Whether the plant brakes on this command: only emergency braking
-    /// does; a brake request with steering needs combined slip, which the
-    /// model does not have.
-    pub fn brakes_the_plant(self) -> bool {
-        self == CommandKind::Brake
-    }
-}
-
 /// How a solve ended, whichever solver ran it (the SQP, or IPOPT behind
 /// it): one type from the solver through the wire to the audit. Added in
 /// version 3; `time_budget_spent` and its use in the plan and the audit in

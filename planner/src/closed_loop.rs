@@ -119,7 +119,7 @@ pub trait Car {
     fn sensed_state(&self) -> StateVector;
     /// Steering rates from now on, rad/s.
     fn command(&mut self, rates: SteeringRates);
-    /// Applies (`true`, an emergency-braking command) or releases the brakes.
+    /// Applies (`true`: the command requests braking) or releases the brakes.
     fn brake(&mut self, on: bool);
     fn advance(&mut self, duration_s: f64);
 }
@@ -338,7 +338,7 @@ pub fn run(
             ),
         };
         let (decision, record) = controller.plan(plan_cycle, &plan_from, &seen, cycle);
-        let brake = decision.kind.brakes_the_plant();
+        let brake = decision.brake_request;
         let (applied, applied_brake) = match timing {
             LoopTiming::Lockstep => (decision.rates, brake),
             LoopTiming::RealTime => (

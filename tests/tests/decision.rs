@@ -453,6 +453,30 @@ fn both_neighbouring_lanes_blocked_brake_fully_and_flag_it() {
     assert_eq!(run.trajectory["brake_requests"], 10, "{}", run.context());
     assert!(run.plans.is_empty(), "no plan is published as verified");
     run.assert_clear_of(&others);
+    // Every cycle requested braking, and the sim braked on each: the car
+    // sheds speed with what the friction circles leave beside the steering.
+    let braking_s = run.trajectory["braking_s"].as_f64().unwrap();
+    let rows = run.trajectory["trajectory"].as_array().unwrap();
+    let final_speed = rows.last().unwrap()[1 + cis_core::state::U]
+        .as_f64()
+        .unwrap();
+    println!("braked {braking_s:.2} s, down to {final_speed:.2} m/s");
+    let brakes = cis_core::plant::BrakeSettings::default();
+    assert!(
+        (braking_s - (1.0 - brakes.delay_s)).abs() < 0.02,
+        "braked {braking_s} s of 1 s, {} s of it dead time",
+        brakes.delay_s
+    );
+    // No more than straight-line braking (the friction circle caps it),
+    // and most of it: the fallback's lateral demand is small.
+    let straight_m_s2 = BrakingModel::for_vehicle(&VehicleParams::default(), 1.0, 0.2)
+        .unwrap()
+        .deceleration_m_s2();
+    let shed_m_s = 35.0 - final_speed;
+    assert!(
+        shed_m_s <= straight_m_s2 * braking_s + 0.05 && shed_m_s > 0.5 * straight_m_s2 * braking_s,
+        "shed {shed_m_s} m/s in {braking_s} s; straight-line braking gives {straight_m_s2} m/s^2"
+    );
 }
 
 #[test]

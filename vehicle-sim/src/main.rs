@@ -118,7 +118,10 @@ impl Sim {
         self.remote.applied(&command, source)?;
         self.command_latency_ns = Some(monotonic_ns().saturating_sub(command.header.stamp_ns));
         self.plant.command(command.steering_rates_rad_s);
-        self.plant.brake(command.kind.brakes_the_plant());
+        // Every brake request brakes: emergency braking, and the flagged
+        // recovery or fallback of a cycle with no verified plan (the
+        // friction circles give the steering its grip first).
+        self.plant.brake(command.brake_request);
         let kind = match command.kind {
             CommandKind::Plan => "plan",
             CommandKind::Shifted => "shifted",
@@ -130,14 +133,6 @@ impl Sim {
         *self.kinds.entry(kind).or_default() += 1;
         if command.brake_request {
             self.brake_requests += 1;
-            if !command.kind.brakes_the_plant() {
-                tracing::warn!(
-                    cycle = command.cycle,
-                    kind,
-                    "brake requested with steering (braking while steering is not modelled: \
-                     the speed stays)"
-                );
-            }
         }
         self.last_command = Some(command);
         Ok(())
