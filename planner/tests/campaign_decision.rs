@@ -113,6 +113,55 @@ fn a_car_alongside_outside_sends_every_run_inside_clear_of_it() {
     }
 }
 
+/// D1's perception jitter, sensor noise and lag with two lanes and a car
+/// alongside: every candidate tube jittered each cycle (once refused), the
+/// car still never steers towards the car, and a run replays exactly.
+#[test]
+fn d1_jitter_with_two_lanes_and_a_car_alongside_stays_inside_and_replays() {
+    let base = [
+        "--runs",
+        "3",
+        "--seed",
+        "1",
+        "--plant-distribution",
+        "deploy/campaign/d1.toml",
+        "--scenario-file",
+        "deploy/campaign/scenarios/car-alongside-outside.toml",
+    ];
+    let out = out_dir("d1-alongside");
+    let output = campaign(&[&base[..], &["--jobs", "2"]].concat(), &out);
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let records = lines(&runs(&out));
+    assert_eq!(records.len(), 3);
+    for r in &records {
+        assert!(r["plant"]["tube_jitter_m"].as_f64().unwrap() > 0.0, "{r}");
+        let cycles = r["decisions"]["decisions"].as_object().unwrap();
+        for (decision, count) in cycles {
+            assert!(
+                ["steer inside", "none_feasible inside"].contains(&decision.as_str()),
+                "{decision} ({count} cycles): {r}"
+            );
+        }
+        assert!(cycles["steer inside"].as_u64().unwrap() > 0, "{r}");
+        assert_eq!(r["decisions"]["side_switches"], 0);
+        assert!(r["metrics"]["body_traffic_clearance_m"].as_f64().unwrap() > 0.0);
+        assert_eq!(r["passed"], true, "{r}");
+    }
+    let replay = out_dir("d1-alongside-replay");
+    let output = campaign(&[&base[..], &["--only-run", "2"]].concat(), &replay);
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let alone: Value =
+        serde_json::from_str(&std::fs::read_to_string(replay.join("run-2.json")).unwrap()).unwrap();
+    let (mut alone, mut in_campaign) = (alone["record"].clone(), records[2].clone());
+    for r in [&mut alone, &mut in_campaign] {
+        r.as_object_mut().unwrap().remove("replay");
+    }
+    assert_eq!(alone, in_campaign);
+    for dir in [out, replay] {
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
+
 fn alone_cycles(dir: &Path) -> Vec<Value> {
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("run-1.json")).unwrap()).unwrap();

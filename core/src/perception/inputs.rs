@@ -122,8 +122,6 @@ pub enum ScenarioError {
     InvalidTube { inputs: String, reason: String },
     #[error("scenario: {0}")]
     Jitter(#[from] JitterError),
-    #[error("perception jitter with several lanes, a moving obstacle or other vehicles is not supported (jitter applies to a single tube)")]
-    JitterWithTraffic,
     #[error("{0}: give each neighbouring lane (outside, inside) at most once, at least one")]
     Lanes(String),
     #[error("{name}: {count} vehicles, at most 16")]

@@ -7,7 +7,7 @@ pub mod inputs;
 
 use std::borrow::Cow;
 
-use crate::jitter::{jittered_tube, JitterError, JitterSettings};
+use crate::jitter::{jittered_tube, offset_edges, JitterDraw, JitterError, JitterSettings};
 use crate::road::{generate, plain_road, RoadSpec};
 use crate::traffic::{self, CarOnRoad, Traffic};
 use crate::tube::DEFAULT_MAX_QUADRANGLES;
@@ -83,9 +83,6 @@ impl TubeSchedule {
     /// Jitters the perceived tubes from cycle to cycle (checked first).
     pub fn with_jitter(mut self, jitter: JitterSettings) -> Result<Self, ScenarioError> {
         jitter.check()?;
-        if !jitter.is_off() && !self.traffic.is_single() {
-            return Err(ScenarioError::JitterWithTraffic);
-        }
         self.jitter = jitter;
         Ok(self)
     }
@@ -99,9 +96,6 @@ impl TubeSchedule {
         names: &TrafficNames,
     ) -> Result<Self, ScenarioError> {
         check_traffic(&traffic, names)?;
-        if !self.jitter.is_off() && !traffic.is_single() {
-            return Err(ScenarioError::JitterWithTraffic);
-        }
         self.traffic = traffic;
         // The longest candidates come with free lanes at the appearance.
         let free = Traffic {
@@ -146,7 +140,10 @@ impl TubeSchedule {
 
     /// The tubes perceived in `cycle`, at simulated time `t_s`, for the car
     /// at `car`: the exact ones, or with the cycle's jitter (a pure
-    /// function of the seed and cycle).
+    /// function of the seed and cycle). With several candidates the draw
+    /// moves the obstacle's cut of every candidate and offsets every
+    /// candidate's edges alike; the obstacle's track stays the tracker's,
+    /// as with one tube.
     pub fn perceived_for(&self, t_s: f64, cycle: u64, car: &CarOnRoad) -> Perceived<'_> {
         let (exact, obstacle_present) = self.at(t_s);
         let mut perceived = Perceived {
@@ -157,9 +154,10 @@ impl TubeSchedule {
             dropped_candidates: 0,
             obstacle: None,
         };
-        if !self.jitter.is_off() {
-            let draw = self.jitter.draw(cycle);
-            match jittered_tube(&self.road, obstacle_present, &draw) {
+        let draw = (!self.jitter.is_off()).then(|| self.jitter.draw(cycle));
+        let single = self.traffic.is_single();
+        if let Some(draw) = draw.as_ref().filter(|_| single || !obstacle_present) {
+            match jittered_tube(&self.road, obstacle_present, draw) {
                 Ok(tube) => perceived.tube = Cow::Owned(tube),
                 Err(e) => perceived.jitter_failure = Some(e),
             }
@@ -175,7 +173,7 @@ impl TubeSchedule {
             car.arc_m,
             self.traffic.obstacle_speed_m_s,
         ));
-        if self.traffic.is_single() {
+        if single {
             // Today's tube, exactly (jittered or not).
             perceived.candidates = vec![CandidateTube {
                 side: side_of(self.road.side),
@@ -188,10 +186,14 @@ impl TubeSchedule {
             end_m: self.road.end_m + moved_m,
             ..self.road.clone()
         };
-        let (candidates, dropped) = traffic::candidates(&road, &self.traffic, obstacle_m, t_s, car);
+        let cut_m = obstacle_m + draw.map_or(0.0, |d| d.obstacle_m);
+        let (mut candidates, dropped) = traffic::candidates(&road, &self.traffic, cut_m, t_s, car);
+        if let Some(draw) = &draw {
+            perceived.jitter_failure = jitter_candidates(&mut candidates, draw);
+        }
         perceived.tube = match candidates.first() {
             Some(first) => Cow::Owned(first.tube.clone()),
-            None => traffic::host_lane_to(&road, obstacle_m)
+            None => traffic::host_lane_to(&road, cut_m)
                 .map(Cow::Owned)
                 .unwrap_or(perceived.tube),
         };
@@ -223,6 +225,23 @@ impl TubeSchedule {
     pub fn with_obstacle(&self) -> &DrivableTube {
         &self.with_obstacle
     }
+}
+
+/// Offsets every candidate's edges by `draw`; a candidate whose jittered
+/// tube is invalid keeps its exact edges, and the first such error is
+/// returned (counted by the caller, as with one tube).
+fn jitter_candidates(candidates: &mut [CandidateTube], draw: &JitterDraw) -> Option<JitterError> {
+    let mut failure = None;
+    for candidate in candidates {
+        let tube = offset_edges(&candidate.tube, draw.left_edge_m, draw.right_edge_m);
+        match tube.validate(DEFAULT_MAX_QUADRANGLES) {
+            Ok(()) => candidate.tube = tube,
+            Err(e) => {
+                failure.get_or_insert(JitterError::Tube(e));
+            }
+        }
+    }
+    failure
 }
 
 fn side_of(side: crate::road::LaneChangeSide) -> wire::CandidateSide {
@@ -335,6 +354,78 @@ mod tests {
         assert_eq!(
             (track.assumed_length_m, track.assumed_width_m),
             (crate::road::OBSTACLE_LENGTH_M, 3.7)
+        );
+    }
+
+    #[test]
+    fn jitter_moves_every_candidate_alike_and_repeats_per_seed() {
+        use crate::road::LaneChangeSide;
+        use crate::tube::distance;
+        let jitter = JitterSettings {
+            edge_sigma_m: 0.05,
+            obstacle_sigma_m: 1.0,
+            seed: 7,
+        };
+        let traffic = Traffic {
+            lanes: vec![LaneChangeSide::Outside, LaneChangeSide::Inside],
+            obstacle_speed_m_s: 0.0,
+            vehicles: Vec::new(),
+        };
+        let exact = TubeSchedule::new(&RoadSpec::default(), 0.0)
+            .unwrap()
+            .with_traffic(traffic, &TrafficNames::default())
+            .unwrap();
+        let jittered = exact.clone().with_jitter(jitter).unwrap();
+        let (t_s, cycle) = (0.3, 3);
+        let (plain, seen) = (exact.perceived(t_s, cycle), jittered.perceived(t_s, cycle));
+        assert!(seen.jitter_failure.is_none(), "{:?}", seen.jitter_failure);
+        assert_eq!(seen.candidates.len(), 2);
+        let draw = jitter.draw(cycle);
+        // Each candidate is the exact lane change with the obstacle moved by
+        // the draw, its edges offset by the draw's: re-derived here from a
+        // schedule whose obstacle sits where the draw put it.
+        let moved_road = RoadSpec {
+            obstacle_m: RoadSpec::default().obstacle_m + draw.obstacle_m,
+            ..RoadSpec::default()
+        };
+        let moved_schedule = TubeSchedule::new(&moved_road, 0.0)
+            .unwrap()
+            .with_traffic(exact.traffic().clone(), &TrafficNames::default())
+            .unwrap();
+        let moved = moved_schedule.perceived(t_s, cycle);
+        for ((got, at_moved), before) in seen
+            .candidates
+            .iter()
+            .zip(&moved.candidates)
+            .zip(&plain.candidates)
+        {
+            assert_eq!(got.side, at_moved.side);
+            assert_ne!(got.tube, before.tube, "{:?} not jittered", got.side);
+            got.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+            let expected = offset_edges(&at_moved.tube, draw.left_edge_m, draw.right_edge_m);
+            assert_eq!(got.tube.left.len(), expected.left.len());
+            for (a, b) in got
+                .tube
+                .left
+                .iter()
+                .chain(&got.tube.right)
+                .zip(expected.left.iter().chain(&expected.right))
+            {
+                assert!(
+                    distance(*a, *b) < 1e-9,
+                    "{:?}: {a:?} against {b:?}",
+                    got.side
+                );
+            }
+        }
+        assert_eq!(*seen.tube, seen.candidates[0].tube);
+        // The tracker's obstacle is not jittered, as with one tube.
+        assert_eq!(seen.obstacle, plain.obstacle);
+        let again = jittered.perceived(t_s, cycle);
+        assert_eq!(again.candidates, seen.candidates, "not repeatable");
+        assert_ne!(
+            jittered.perceived(t_s, cycle + 1).candidates,
+            seen.candidates
         );
     }
 

@@ -212,8 +212,8 @@ fn scenario_perception(
     let mut inputs = PerceptionInputs::new(road);
     inputs.apply_scenario(path, &file, false);
     let schedule = inputs.schedule()?;
-    // Perception refuses jitter with several lanes or traffic: better said
-    // here than at the first run.
+    // The distribution's jitter with this scenario, checked here rather
+    // than at the first run.
     schedule
         .clone()
         .with_jitter(jitter_settings(draw, 0))
