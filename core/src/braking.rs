@@ -9,7 +9,9 @@
 //! deceleration is `A = fraction * mu * g`. On a curve of curvature `k` the
 //! tires first hold the car on the lane (`k u^2` of lateral acceleration)
 //! and brake with what the friction circle leaves, `sqrt(A^2 - (k u^2)^2)`
-//! (lateral demand first, as the plant's brakes do): less at speed, the
+//! (lateral demand first, as the plant's brakes do; with the plant's
+//! per-axle friction and brake share the plant brakes at least this hard
+//! when both axles have the same friction): less at speed, the
 //! full `A` as the car slows.
 
 use serde::{Deserialize, Serialize};
@@ -170,8 +172,12 @@ impl BrakingModel {
     /// The gap's fall from `u0` down to the obstacle's speed `v`, with
     /// `a(u) = sqrt(A^2 - k^2 u^4)`: the delay's part plus
     /// `int_v^u0 (u - v) / a(u) du`. The `u / a` part has a closed form
-    /// (`w = u^2`: `asin(k w / A) / 2k`); the `v / a` part, smooth while
-    /// `k u0^2 < A`, is integrated by Simpson's rule.
+    /// (`w = u^2`: `asin(k w / A) / 2k`); the `v / a` part is integrated by
+    /// two-point Gauss-Legendre after `u = u0 - (u0 - v) s^2`, which keeps
+    /// the integrand bounded as `k u0^2` nears `A` (`1 / a` is singular
+    /// there like an inverse square root; the rule never evaluates the
+    /// end, where the bounded integrand still has a sharp knee). Never
+    /// less than on a straight lane: `a(u) <= A`.
     fn closing_on_curve(&self, u0: f64, v: f64, curvature_1_m: f64) -> f64 {
         let k = curvature_1_m.abs();
         if k == 0.0 || u0 <= v {
@@ -185,16 +191,23 @@ impl BrakingModel {
         let mut time_s = 0.0;
         if v > 0.0 {
             const INTERVALS: usize = 64;
-            let h = (u0 - v) / INTERVALS as f64;
-            let inverse = |u: f64| 1.0 / self.deceleration_on_curve_m_s2(u, k);
-            let mut sum = inverse(v) + inverse(u0);
-            for i in 1..INTERVALS {
-                let weight = if i % 2 == 1 { 4.0 } else { 2.0 };
-                sum += weight * inverse(v + i as f64 * h);
-            }
-            time_s = sum * h / 3.0;
+            let h = 1.0 / INTERVALS as f64;
+            let node = 0.5 / 3f64.sqrt();
+            // dt = du / a(u) with du = 2 (u0 - v) s ds.
+            let integrand = |s: f64| {
+                let u = u0 - (u0 - v) * s * s;
+                2.0 * (u0 - v) * s / self.deceleration_on_curve_m_s2(u, k)
+            };
+            let sum: f64 = (0..INTERVALS)
+                .map(|i| {
+                    let start = i as f64 * h;
+                    integrand(start + (0.5 - node) * h) + integrand(start + (0.5 + node) * h)
+                })
+                .sum();
+            time_s = sum * h / 2.0;
         }
-        (u0 - v) * self.delay_s + travelled - v * time_s
+        let curve = (u0 - v) * self.delay_s + travelled - v * time_s;
+        curve.max(self.closing(u0, v))
     }
 }
 
@@ -397,6 +410,17 @@ mod tests {
                 "{u0} {v} {k}: {d} against {stepped}"
             );
             assert!(d > model.closing_distance_m(u0, v).unwrap(), "{u0} {v} {k}");
+        }
+        // Near the tires' limit, where 1 / a(u) is singular at the start of
+        // braking: still the stepped ODE's distance, and never less than on
+        // a straight lane.
+        for ratio in [0.999, 0.9999, 1.0 - 1e-8] {
+            let (u0, v) = (35.0, 20.0);
+            let k = ratio * 7.848 / (u0 * u0);
+            let d = model.closing_distance_on_curve_m(u0, v, k).unwrap();
+            let stepped = stepped_closing(&model, u0, v, k);
+            assert!(close(d, stepped, 0.01), "{ratio}: {d} against {stepped}");
+            assert!(d > model.closing_distance_m(u0, v).unwrap(), "{ratio}");
         }
         // A curve taken beyond the tires' limit leaves nothing to brake with.
         let limit = model.closing_distance_on_curve_m(35.0, 0.0, 1.001 * 7.848 / (35.0 * 35.0));

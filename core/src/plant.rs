@@ -5,7 +5,8 @@
 //! first-order lag, its own rate limit and an angle offset (bias). Both the
 //! `vehicle-sim` process and in-process closed loops run this plant.
 //!
-//! Braking: an emergency-braking command applies the brakes, which after
+//! Braking: a command with a brake request (emergency braking, or a
+//! flagged recovery or fallback) applies the brakes, which after
 //! their dead time decelerate the car until it stands still. Each axle
 //! brakes with what its true tire's friction circle leaves beside its
 //! lateral force (the lateral demand first: the steering keeps its grip,
@@ -55,7 +56,7 @@ impl Default for ActuatorSettings {
 /// longer moves.
 pub const STANDSTILL_M_S: f64 = 0.5;
 
-/// The plant's brakes, applied by emergency-braking commands.
+/// The plant's brakes, applied by every command with a brake request.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BrakeSettings {
     /// The share of the true tires' friction the brakes use (1 = full ABS braking).

@@ -1,5 +1,7 @@
 //! Experiment: the dense SQP on the seed case, cold and warm along the plan.
-//! `cargo run --release --example sqp_seed` (env: SQP_H0 initial Hessian scale).
+//! `cargo run --release --example sqp_seed` (env: SQP_H0 initial Hessian
+//! scale; SQP_RADIUS road radius, m, or `straight`; SQP_SIDE `inside`;
+//! SQP_OBSTACLE distance, m).
 
 use std::time::Instant;
 
@@ -14,7 +16,18 @@ fn main() {
     // RUST_LOG=cis_planner::sqp=trace shows every iteration.
     cis_cli::logging::init("error");
     let options = PlannerOptions::default();
-    let scenario = generate(&RoadSpec::default(), &options.params).expect("seed");
+    let env = |key: &str| std::env::var(key).ok();
+    let mut spec = RoadSpec::default();
+    if let Some(radius) = env("SQP_RADIUS") {
+        spec.radius_m = radius.parse().ok();
+    }
+    if env("SQP_SIDE").as_deref() == Some("inside") {
+        spec.side = cis_core::road::LaneChangeSide::Inside;
+    }
+    if let Some(m) = env("SQP_OBSTACLE").and_then(|v| v.parse().ok()) {
+        spec.obstacle_m = m;
+    }
+    let scenario = generate(&spec, &options.params).expect("scenario");
     let mut settings = SqpSettings::default();
     if let Some(h) = std::env::var("SQP_H0").ok().and_then(|v| v.parse().ok()) {
         settings.initial_hessian = h;

@@ -5,6 +5,7 @@
 //! road actually allows, and the decision re-checks braking with it.
 
 use cis_core::braking::BrakingModel;
+use cis_core::params::GRAVITY_M_S2;
 
 /// Below this measured deceleration the brakes count as not working, m/s^2.
 const NO_BRAKING_M_S2: f64 = 0.1;
@@ -38,17 +39,16 @@ impl BrakingWatch {
         self.reference = None;
     }
 
-    /// The model of the braking measured up to `cycle` at `speed_m_s` on a
-    /// lane of curvature `curvature_1_m`: the friction that the speed's
-    /// fall since the dead time says (the friction circle less the lane's
-    /// lateral demand at the mean speed), with no dead time left. `None`
-    /// until a cycle past the dead time.
-    pub fn measured_model(
-        &mut self,
-        cycle: u64,
-        speed_m_s: f64,
-        curvature_1_m: f64,
-    ) -> Option<BrakingModel> {
+    /// The model of the braking measured up to `cycle` at `speed_m_s`: the
+    /// deceleration from the speed's fall since the dead time, held
+    /// constant, with no dead time left; judge it as on a straight lane.
+    /// On a curve the measured deceleration is already what the lane's
+    /// lateral demand leaves. It would grow as the car slows if the brakes
+    /// used the whole friction circle, but a speed's fall cannot tell a
+    /// slippery road from weak brakes, and with weak brakes it stays near
+    /// what was measured: holding it constant is the bound that is safe in
+    /// both cases. `None` until a cycle past the dead time.
+    pub fn measured_model(&mut self, cycle: u64, speed_m_s: f64) -> Option<BrakingModel> {
         let started = self.started_cycle?;
         if cycle < started + self.settle_cycles {
             return None;
@@ -58,14 +58,9 @@ impl BrakingWatch {
             return None;
         }
         let deceleration = (from_speed - speed_m_s) / ((cycle - from_cycle) as f64 * self.cycle_s);
-        let mean_speed = 0.5 * (from_speed + speed_m_s);
-        let friction = BrakingModel::friction_for_deceleration_on_curve(
-            deceleration.max(NO_BRAKING_M_S2),
-            mean_speed,
-            curvature_1_m,
-            1.0,
-        );
-        BrakingModel::new(friction.min(cis_core::braking::MAX_FRICTION_MU), 1.0, 0.0).ok()
+        let friction = (deceleration.max(NO_BRAKING_M_S2) / GRAVITY_M_S2)
+            .min(cis_core::braking::MAX_FRICTION_MU);
+        BrakingModel::new(friction, 1.0, 0.0).ok()
     }
 }
 
@@ -79,30 +74,18 @@ mod tests {
         watch.start(10);
         // Dead time (cycles 10-12): no measurement.
         for cycle in 10..13 {
-            assert!(watch.measured_model(cycle, 35.0, 0.0).is_none(), "{cycle}");
+            assert!(watch.measured_model(cycle, 35.0).is_none(), "{cycle}");
         }
         // 6 m/s^2 from cycle 13 on.
-        assert!(watch.measured_model(13, 35.0, 0.0).is_none());
-        let model = watch.measured_model(15, 35.0 - 1.2, 0.0).unwrap();
+        assert!(watch.measured_model(13, 35.0).is_none());
+        let model = watch.measured_model(15, 35.0 - 1.2).unwrap();
         assert!((model.deceleration_m_s2() - 6.0).abs() < 1e-9);
         assert_eq!(model.delay_s, 0.0);
-        // On r = 250 m the same fall at 34.4 m/s on average took 4.73 m/s^2
-        // of lateral acceleration too: the road has more grip than 6 / g.
-        let mut watch = BrakingWatch::new(0.2, 0.1);
-        watch.start(10);
-        watch.measured_model(13, 35.0, 1.0 / 250.0);
-        let model = watch.measured_model(15, 35.0 - 1.2, 1.0 / 250.0).unwrap();
-        let lateral = 34.4f64.powi(2) / 250.0;
-        let expected = 6.0f64.hypot(lateral);
-        assert!(
-            (model.deceleration_m_s2() - expected).abs() < 1e-9,
-            "{model:?}"
-        );
         // Brakes that do nothing: the smallest deceleration, not an error.
         let mut watch = BrakingWatch::new(0.2, 0.1);
         watch.start(0);
-        watch.measured_model(3, 35.0, 0.0);
-        let model = watch.measured_model(4, 35.0, 0.0).unwrap();
+        watch.measured_model(3, 35.0);
+        let model = watch.measured_model(4, 35.0).unwrap();
         assert!((model.deceleration_m_s2() - NO_BRAKING_M_S2).abs() < 1e-12);
     }
 }

@@ -301,13 +301,21 @@ impl Decider {
             self.braking.delay_s,
         )
         .ok()?;
-        self.verdict_with(&model, cycle, state, message)
+        self.verdict_with(
+            &model,
+            host_lane(message).curvature_1_m(),
+            cycle,
+            state,
+            message,
+        )
     }
 
-    /// The braking check with `model` (the assumed or the measured braking).
+    /// The braking check with `model` (the assumed or the measured braking)
+    /// on a lane of curvature `curvature_1_m`.
     fn verdict_with(
         &self,
         model: &BrakingModel,
+        curvature_1_m: f64,
         cycle: u64,
         state: &StateVector,
         message: &TubeMsg,
@@ -324,7 +332,7 @@ impl Decider {
                 gap_m,
                 speed_m_s,
                 obstacle_speed_m_s: track.speed_m_s.max(0.0),
-                lane_curvature_1_m: host_lane(message).curvature_1_m(),
+                lane_curvature_1_m: curvature_1_m,
             },
         )
         .ok()
@@ -350,10 +358,11 @@ impl Decider {
         let margin = verdict.map(|v| v.margin_m).filter(|m| m.is_finite());
         let avoids = verdict.is_some_and(|v| v.avoids);
         if self.braking_latched {
+            // The measured deceleration, held constant (see `BrakingWatch`).
             let measured = self
                 .watch
-                .measured_model(cycle, state[U], host_lane(message).curvature_1_m())
-                .and_then(|model| self.verdict_with(&model, cycle, state, message));
+                .measured_model(cycle, state[U])
+                .and_then(|model| self.verdict_with(&model, 0.0, cycle, state, message));
             match measured {
                 Some(verdict) if !verdict.avoids => {
                     // Escalate to steering; the brakes are released, as the

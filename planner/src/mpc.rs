@@ -364,12 +364,20 @@ impl MpcController {
                 self.estimator.record_command(cycle, decision.rates);
                 return decision;
             }
-            // The full problem gets what is left of the cycle's budget.
+            // The full problem gets what is left of the cycle's budget, and
+            // of the decision's cap: the cap bounds the whole cycle.
             let left = self.deadline.map(|d| d.saturating_sub(started.elapsed()));
             self.planner.set_max_solve_time(left);
+            if let Some(cap) = self.cap {
+                let cap_left = cap.saturating_sub(started.elapsed());
+                self.planner
+                    .set_cold_time_budget(self.capped_cold_budget(Some(cap_left)));
+            }
         }
         let result = self.solve_strict(cycle, state, tube);
         self.planner.set_max_solve_time(self.deadline);
+        self.planner
+            .set_cold_time_budget(self.capped_cold_budget(self.cap));
         decision.warm_started = match &result {
             Ok(plan) => plan.info.warm_started,
             Err(PlanError::Infeasible { rejected, .. }) => rejected.info.warm_started,

@@ -162,6 +162,42 @@ fn d1_jitter_with_two_lanes_and_a_car_alongside_stays_inside_and_replays() {
     }
 }
 
+/// An obstacle that drives on at 5 m/s: the car changes lanes later than
+/// before a standing one, and each sample is judged against the tube with
+/// the obstacle where it then is. Against the tube of where it appeared,
+/// runs 0-2 end 7-8 cm outside (the car keeps the host lane past that
+/// tube's transition).
+#[test]
+fn a_moving_obstacle_is_judged_where_it_is_at_each_sample() {
+    let out = out_dir("moving");
+    let output = campaign(
+        &[
+            "--runs",
+            "3",
+            "--seed",
+            "1",
+            "--jobs",
+            "2",
+            "--plant-distribution",
+            "deploy/campaign/d0.toml",
+            "--scenario-file",
+            "deploy/campaign/scenarios/moving-obstacle.toml",
+        ],
+        &out,
+    );
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    for r in lines(&runs(&out)) {
+        let cycles = r["decisions"]["decisions"].as_object().unwrap();
+        assert!(cycles["steer outside"].as_u64().unwrap() > 0, "{r}");
+        assert_eq!(r["decisions"]["side_switches"], 0);
+        let outside_m = r["metrics"]["worst_cg_outside_m"].as_f64().unwrap();
+        assert!(outside_m <= 0.0, "CG {outside_m} m outside: {r}");
+        assert!(r["metrics"]["body_obstacle_clearance_m"].as_f64().unwrap() > 0.0);
+        assert_eq!(r["passed"], true, "{r}");
+    }
+    std::fs::remove_dir_all(out).ok();
+}
+
 fn alone_cycles(dir: &Path) -> Vec<Value> {
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("run-1.json")).unwrap()).unwrap();
@@ -223,9 +259,9 @@ fn a_bad_scenario_file_is_refused_naming_its_key() {
             "road.lanes",
         ),
         (
-            "moving.toml",
-            "obstacle_speed_m_s = 5.0\n",
-            "obstacle_speed_m_s = 5: the campaign does not judge a moving obstacle",
+            "fast.toml",
+            "obstacle_speed_m_s = 80.0\n",
+            "obstacle_speed_m_s",
         ),
     ] {
         let path = dir.join(name);

@@ -13,8 +13,9 @@ use cis_core::body::{line_clearance, polygon_clearance, BodyGeometry, KeepSide};
 use cis_core::lane::wrap_angle;
 use cis_core::model::slip_angles_rad;
 use cis_core::perception::TubeSchedule;
-use cis_core::road::Scenario;
+use cis_core::road::{generate, RoadSpec, Scenario};
 use cis_core::state::{StateVector, U, V, X, Y};
+use cis_core::tube::Point;
 use cis_core::VehicleParams;
 use serde::{Deserialize, Serialize};
 
@@ -112,7 +113,8 @@ pub struct Surroundings<'a> {
     /// one): the CG must be inside one's tube, the body on one's road.
     pub lanes: Vec<&'a Scenario>,
     /// With a scenario file's perception: the obstacle where it is at each
-    /// sample (it may move) and the other vehicles' true positions.
+    /// sample (it may move: then each lane's tube is the one with the
+    /// obstacle there) and the other vehicles' true positions.
     pub schedule: Option<&'a TubeSchedule>,
 }
 
@@ -147,6 +149,9 @@ pub fn judge_in(
     let vehicles = around
         .schedule
         .map_or(&[][..], |s| &s.traffic().vehicles[..]);
+    let moving = around
+        .schedule
+        .filter(|s| s.traffic().obstacle_speed_m_s != 0.0);
     let mut m = RunMetrics {
         peak_front_slip_deg: 0.0,
         peak_rear_slip_deg: 0.0,
@@ -166,10 +171,13 @@ pub fn judge_in(
         m.peak_front_slip_deg = m.peak_front_slip_deg.max(front.to_degrees().abs());
         m.peak_rear_slip_deg = m.peak_rear_slip_deg.max(rear.to_degrees().abs());
         let cg = [state[X], state[Y]];
-        let outside = containments
-            .iter()
-            .map(|c| c.distance_outside(cg))
-            .fold(f64::INFINITY, f64::min);
+        let outside = match moving {
+            Some(schedule) => distance_outside_moving(&around.lanes, schedule, t_s, cg),
+            None => containments
+                .iter()
+                .map(|c| c.distance_outside(cg))
+                .fold(f64::INFINITY, f64::min),
+        };
         m.worst_cg_outside_m = m.worst_cg_outside_m.max(outside);
         let corners = body.footprint(params, state);
         // On the road of some lane the run may use.
@@ -222,6 +230,31 @@ pub fn judge_in(
         || m.peak_body_slip_deg > SPIN_BODY_SLIP_DEG
         || m.peak_heading_error_deg > SPIN_HEADING_ERROR_DEG;
     m
+}
+
+/// With a moving obstacle: the CG's distance outside the nearest of the
+/// lanes' tubes generated with the obstacle where it is at `t_s`, as
+/// perception generates a free lane's tube each cycle. A tube that cannot
+/// be generated counts as infinitely far (the run fails, not passes).
+fn distance_outside_moving(
+    lanes: &[&Scenario],
+    schedule: &TubeSchedule,
+    t_s: f64,
+    cg: Point,
+) -> f64 {
+    let obstacle_m = schedule.obstacle_at(t_s);
+    lanes
+        .iter()
+        .map(|lane| {
+            let spec = RoadSpec {
+                obstacle_m,
+                end_m: lane.spec.end_m + (obstacle_m - lane.spec.obstacle_m),
+                ..lane.spec.clone()
+            };
+            generate(&spec, &VehicleParams::default())
+                .map_or(f64::INFINITY, |s| s.tube.containment().distance_outside(cg))
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The outermost painted lines: the right edge (the road on its left) and

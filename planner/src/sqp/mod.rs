@@ -345,7 +345,11 @@ impl Sqp {
                 info.rejected_steps += 1;
                 self.trust_radius = 0.5 * step_size;
                 if self.trust_radius < self.settings.min_trust_radius {
-                    info.status = SqpStatus::TrustRegionCollapsed;
+                    // A step rejected because the stops cut its corrections
+                    // short says nothing of the trust region.
+                    info.status = stops
+                        .first_passed(Instant::now(), info.iterations)
+                        .unwrap_or(SqpStatus::TrustRegionCollapsed);
                     return (s, info);
                 }
                 continue;

@@ -195,14 +195,6 @@ fn scenario_perception(
     draw: &PlantDraw,
 ) -> anyhow::Result<ScenarioPerception> {
     let file = read_scenario(path)?;
-    if let Some(speed) = file.obstacle_speed_m_s.filter(|&v| v != 0.0) {
-        // Each lane is judged in its tube with the obstacle where it
-        // appears; a moving one would fail a car that rightly stays behind it.
-        bail!(
-            "scenario file {}: obstacle_speed_m_s = {speed}: the campaign does not judge a moving obstacle yet (perception-stub and the planner handle it)",
-            path.display()
-        );
-    }
     if file.jitter != JitterOverrides::default() {
         bail!(
             "scenario file {}: jitter: the campaign draws perception jitter from the plant distribution ([perception]); remove the [jitter] section",
