@@ -96,16 +96,7 @@ fn a_car_alongside_outside_sends_every_run_inside_clear_of_it() {
     let output = campaign(&[&base[..], &["--jobs", "1"]].concat(), &serial);
     assert_eq!(output.status.code(), Some(0), "{}", say(&output));
     assert_eq!(runs(&serial), text);
-    let replay = out_dir("alongside-replay");
-    let output = campaign(&[&base[..], &["--only-run", "1"]].concat(), &replay);
-    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
-    let alone: Value =
-        serde_json::from_str(&std::fs::read_to_string(replay.join("run-1.json")).unwrap()).unwrap();
-    let (mut alone, mut in_campaign) = (alone["record"].clone(), records[1].clone());
-    for r in [&mut alone, &mut in_campaign] {
-        r.as_object_mut().unwrap().remove("replay");
-    }
-    assert_eq!(alone, in_campaign);
+    let replay = assert_replays_alone(&base, 1, &records[1], "alongside-replay");
     let cycles = alone_cycles(&replay);
     assert!(cycles.iter().all(|c| c["decision"]["side"] == "inside"));
     for dir in [out, serial, replay] {
@@ -147,16 +138,7 @@ fn d1_jitter_with_two_lanes_and_a_car_alongside_stays_inside_and_replays() {
         assert!(r["metrics"]["body_traffic_clearance_m"].as_f64().unwrap() > 0.0);
         assert_eq!(r["passed"], true, "{r}");
     }
-    let replay = out_dir("d1-alongside-replay");
-    let output = campaign(&[&base[..], &["--only-run", "2"]].concat(), &replay);
-    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
-    let alone: Value =
-        serde_json::from_str(&std::fs::read_to_string(replay.join("run-2.json")).unwrap()).unwrap();
-    let (mut alone, mut in_campaign) = (alone["record"].clone(), records[2].clone());
-    for r in [&mut alone, &mut in_campaign] {
-        r.as_object_mut().unwrap().remove("replay");
-    }
-    assert_eq!(alone, in_campaign);
+    let replay = assert_replays_alone(&base, 2, &records[2], "d1-alongside-replay");
     for dir in [out, replay] {
         std::fs::remove_dir_all(dir).ok();
     }
@@ -196,6 +178,24 @@ fn a_moving_obstacle_is_judged_where_it_is_at_each_sample() {
         assert_eq!(r["passed"], true, "{r}");
     }
     std::fs::remove_dir_all(out).ok();
+}
+
+/// Replays run `index` of the campaign `base` alone (`--only-run`) into
+/// the directory `name` and checks its record is the campaign's `record`
+/// (but for the replay command); the directory, for more checks.
+fn assert_replays_alone(base: &[&str], index: u64, record: &Value, name: &str) -> PathBuf {
+    let replay = out_dir(name);
+    let only = index.to_string();
+    let output = campaign(&[base, &["--only-run", &only]].concat(), &replay);
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let file = replay.join(format!("run-{index}.json"));
+    let alone: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+    let (mut alone, mut in_campaign) = (alone["record"].clone(), record.clone());
+    for r in [&mut alone, &mut in_campaign] {
+        r.as_object_mut().unwrap().remove("replay");
+    }
+    assert_eq!(alone, in_campaign);
+    replay
 }
 
 fn alone_cycles(dir: &Path) -> Vec<Value> {
