@@ -21,12 +21,21 @@ fn decider() -> Decider {
 }
 
 fn message(obstacle_m: f64, sides: &[LaneChangeSide]) -> (TubeMsg, cis_core::StateVector) {
+    message_on(&RoadSpec::default(), obstacle_m, sides)
+}
+
+/// Perception's message on `road` with the obstacle `obstacle_m` ahead.
+fn message_on(
+    road: &RoadSpec,
+    obstacle_m: f64,
+    sides: &[LaneChangeSide],
+) -> (TubeMsg, cis_core::StateVector) {
     let params = VehicleParams::default();
     let tube = |side| {
         let spec = RoadSpec {
             side,
             obstacle_m,
-            ..RoadSpec::default()
+            ..road.clone()
         };
         generate(&spec, &params).unwrap()
     };
@@ -81,6 +90,42 @@ fn a_far_obstacle_is_braked_for_without_a_lane_change() {
         "{margin}"
     );
     assert!(decided.record.candidates.is_empty(), "nothing solved");
+}
+
+/// Brakes that do nothing, on the 250 m curve behind an obstacle that
+/// drives on at 20 m/s: the measured deceleration (none) must end the
+/// braking. Inverting the friction circle instead read the lane's lateral
+/// force as grip the brakes would get as the car slowed, and kept braking.
+#[test]
+fn dead_brakes_on_a_curve_behind_a_moving_obstacle_end_the_braking() {
+    let road = RoadSpec {
+        radius_m: Some(250.0),
+        ..RoadSpec::default()
+    };
+    let sides = [LaneChangeSide::Outside, LaneChangeSide::Inside];
+    let (mut message, state) = message_on(&road, 70.0, &sides);
+    let (speed_m_s, obstacle_speed_m_s) = (state[cis_core::state::U], 20.0);
+    let mut decider = decider();
+    let mut decisions = Vec::new();
+    for cycle in 0..8u64 {
+        // The car keeps its speed; the gap closes at 15 m/s.
+        let t_s = cycle as f64 * 0.1;
+        message.cycle = cycle;
+        message.obstacle = Some(ObstacleTrack::on_host_lane(
+            &road,
+            70.0 + obstacle_speed_m_s * t_s,
+            speed_m_s * t_s,
+            obstacle_speed_m_s,
+        ));
+        decisions.push(decider.cycle(cycle, &state, &message).record.decision);
+    }
+    // Braking avoids it when decided (15 m/s to shed from a 67.5 m gap).
+    assert_eq!(decisions[0], DecisionKind::Brake, "{decisions:?}");
+    let escalated = decisions.iter().position(|&d| d != DecisionKind::Brake);
+    assert!(
+        escalated.is_some_and(|cycle| cycle <= 5),
+        "still braking with dead brakes: {decisions:?}"
+    );
 }
 
 #[test]
