@@ -365,7 +365,7 @@ mod tests {
     }
 
     /// The gap's fall by stepping `du/dt = -a(u)`, `ds/dt = u - v` at 0.1 ms
-    /// (midpoint rule): an independent check of the closed form and Simpson.
+    /// (midpoint rule): an independent check of the closed form and the quadrature.
     fn stepped_closing(model: &BrakingModel, u0: f64, v: f64, k: f64) -> f64 {
         let h = 1e-4;
         let (mut u, mut s) = (u0, (u0 - v) * model.delay_s);
