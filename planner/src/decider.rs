@@ -200,10 +200,12 @@ impl Decider {
         }
     }
 
-    /// Caps each candidate's cold solve while the decision is open (no
-    /// change under way, several candidates): at the cap the SQP's iterate
-    /// is verified and counts as that candidate's answer, so the first
-    /// command comes within the cap plus one verification. A candidate cut
+    /// Caps each candidate's cycle while the decision is open (no change
+    /// under way, several candidates): the cold solve stops at the cap (the
+    /// stop is checked between SQP iterations, so it may overrun by one),
+    /// a recovery solve gets only what the cap leaves, and the iterate is
+    /// verified and counts as that candidate's answer: the first command
+    /// comes within the cap plus an iteration and a verification. A candidate cut
     /// there may lose the choice to a slower-converging better one;
     /// `None` (the default) waits for every candidate.
     pub fn set_decision_time_budget(&mut self, budget: Option<Duration>) {
