@@ -175,6 +175,86 @@ fn planner_rejects_bad_bytes_and_keeps_planning() {
     processes.stop();
 }
 
+/// Before any obstacle is known, missing or stale perception holds the
+/// lane without braking (the sim brakes on every brake request, and a
+/// perception outage while cruising must not stop the car); once a tube
+/// with the obstacle has come, the same fallback brakes.
+#[test]
+fn missing_perception_while_cruising_holds_the_lane_without_braking() {
+    let mut processes = Processes::new("nobrake");
+    let mut command = processes.command("planner");
+    command.args(["--max-tube-age", "250"]);
+    processes.spawn("planner", command);
+    let _namespace = cis_tests::namespace_lock(&processes.namespace);
+    let node = cis_transport::create_node("no-brake-test").unwrap();
+    let mut states: Sender<StateMsg> = Sender::new(&node, services::STATE, 85).unwrap();
+    let mut tubes: Sender<TubeMsg> = Sender::new(&node, services::TUBE, 86).unwrap();
+    let commands: Receiver<CommandMsg> = Receiver::new(&node, services::COMMAND).unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+
+    let scenario = generate(&RoadSpec::default(), &VehicleParams::default()).unwrap();
+    let mut send_state = |cycle: u64| {
+        let state = StateMsg {
+            header: states.next_header(),
+            sim_time_ns: cycle * 100_000_000,
+            state: scenario.initial_state,
+            cycle_start: true,
+            cycle,
+            applied_command: None,
+            command_stale: false,
+            clamped_commands: 0,
+            command_latency_ns: None,
+        };
+        states.send(&state).unwrap();
+        wait_until(&commands, Duration::from_secs(10), |c| c.cycle >= cycle).expect("an answer")
+    };
+    // No tube yet.
+    let answer = send_state(0);
+    assert_eq!(answer.kind, CommandKind::Fallback);
+    assert!(!answer.brake_request, "{answer:?}");
+    // A stale tube of the plain road: still no obstacle known.
+    let mut header = tubes.next_header();
+    header.stamp_ns -= 1_000_000_000;
+    let plain = TubeMsg {
+        header,
+        tube: scenario.tube.clone(),
+        obstacle_present: false,
+        cycle: 0,
+        candidates: Vec::new(),
+        obstacle: None,
+    };
+    tubes.send(&plain).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let answer = send_state(1);
+    assert_eq!(answer.kind, CommandKind::Fallback);
+    assert!(!answer.brake_request, "{answer:?}");
+    // A stale tube that shows the obstacle: the fallback brakes.
+    let mut header = tubes.next_header();
+    header.stamp_ns -= 1_000_000_000;
+    tubes
+        .send(&TubeMsg {
+            header,
+            obstacle_present: true,
+            candidates: vec![cis_core::wire::CandidateTube {
+                side: cis_core::wire::CandidateSide::Outside,
+                tube: scenario.tube.clone(),
+            }],
+            obstacle: Some(cis_core::wire::ObstacleTrack::on_host_lane(
+                &scenario.spec,
+                55.0,
+                0.0,
+                0.0,
+            )),
+            ..plain
+        })
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let answer = send_state(2);
+    assert_eq!(answer.kind, CommandKind::Fallback);
+    assert!(answer.brake_request, "{answer:?}");
+    processes.stop();
+}
+
 #[test]
 fn a_stale_state_gives_the_flagged_fallback() {
     let mut row = cis_tests::fault::FaultRow::new("stale state (1 s old)");

@@ -310,18 +310,22 @@ impl Loop {
             (Some(tube), None) => self.controller.cycle(answer_cycle, &plan_from, tube),
             (tube, problem) => {
                 let reason = problem.unwrap_or_default();
-                tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane, brake)");
+                tracing::warn!(cycle = state.cycle, %reason, "stale or missing input: fallback (hold the lane; brake once an obstacle is known)");
                 let rates = self.controller.stale_input_rates(
                     answer_cycle,
                     (!state_is_stale).then_some(&plan_from),
                     tube.as_ref().map(|t| &t.tube),
                 );
+                let mut command =
+                    cis_planner::mpc::CycleDecision::fallback(PlanStatus::NotSolved, reason, rates);
+                // Brake only once an obstacle is known (the brakes act on
+                // every brake request): a perception outage while cruising
+                // holds the lane, it does not stop the car.
+                command.brake_request = self
+                    .controller
+                    .would_plan(tube.as_ref().is_some_and(|t| t.obstacle_present));
                 DecidedCycle {
-                    command: cis_planner::mpc::CycleDecision::fallback(
-                        PlanStatus::NotSolved,
-                        reason,
-                        rates,
-                    ),
+                    command,
                     record: DecisionRecord {
                         decision: DecisionKind::NoInput,
                         ..DecisionRecord::cruise()
