@@ -198,13 +198,28 @@ impl BrakingModel {
                 let u = u0 - (u0 - v) * s * s;
                 2.0 * (u0 - v) * s / self.deceleration_on_curve_m_s2(u, k)
             };
-            let sum: f64 = (0..INTERVALS)
-                .map(|i| {
-                    let start = i as f64 * h;
-                    integrand(start + (0.5 - node) * h) + integrand(start + (0.5 + node) * h)
-                })
+            let gauss = |from: f64, to: f64| {
+                let width = to - from;
+                (integrand(from + (0.5 - node) * width) + integrand(from + (0.5 + node) * width))
+                    * width
+                    / 2.0
+            };
+            // Near the limit the integrand rises from 0 to its plateau within
+            // a sliver of the first interval: halve it down to 2^-40 of h so
+            // that the knee is resolved, not averaged over (which
+            // overestimated the time, so underestimated the distance).
+            const HALVINGS: usize = 40;
+            let mut first = 0.0;
+            let mut upper = h;
+            for _ in 0..HALVINGS {
+                first += gauss(0.5 * upper, upper);
+                upper *= 0.5;
+            }
+            first += gauss(0.0, upper);
+            let rest: f64 = (1..INTERVALS)
+                .map(|i| gauss(i as f64 * h, (i + 1) as f64 * h))
                 .sum();
-            time_s = sum * h / 2.0;
+            time_s = first + rest;
         }
         let curve = (u0 - v) * self.delay_s + travelled - v * time_s;
         curve.max(self.closing(u0, v))
@@ -414,8 +429,12 @@ mod tests {
         // Near the tires' limit, where 1 / a(u) is singular at the start of
         // braking: still the stepped ODE's distance, and never less than on
         // a straight lane.
-        for ratio in [0.999, 0.9999, 1.0 - 1e-8] {
-            let (u0, v) = (35.0, 20.0);
+        for (u0, v, ratio) in [
+            (35.0, 20.0, 0.999),
+            (35.0, 20.0, 0.9999),
+            (35.0, 20.0, 1.0 - 1e-8),
+            (60.0, 57.0, 1.0 - 2.5e-7),
+        ] {
             let k = ratio * 7.848 / (u0 * u0);
             let d = model.closing_distance_on_curve_m(u0, v, k).unwrap();
             let stepped = stepped_closing(&model, u0, v, k);

@@ -98,6 +98,7 @@ fn a_car_alongside_outside_sends_every_run_inside_clear_of_it() {
     assert_eq!(runs(&serial), text);
     let replay = assert_replays_alone(&base, 1, &records[1], "alongside-replay");
     let cycles = alone_cycles(&replay);
+    assert_eq!(cycles.len(), 30);
     assert!(cycles.iter().all(|c| c["decision"]["side"] == "inside"));
     for dir in [out, serial, replay] {
         std::fs::remove_dir_all(dir).ok();
@@ -168,7 +169,9 @@ fn a_moving_obstacle_is_judged_where_it_is_at_each_sample() {
         &out,
     );
     assert_eq!(output.status.code(), Some(0), "{}", say(&output));
-    for r in lines(&runs(&out)) {
+    let records = lines(&runs(&out));
+    assert_eq!(records.len(), 3);
+    for r in records {
         let cycles = r["decisions"]["decisions"].as_object().unwrap();
         assert!(cycles["steer outside"].as_u64().unwrap() > 0, "{r}");
         assert_eq!(r["decisions"]["side_switches"], 0);

@@ -142,8 +142,9 @@ impl TubeSchedule {
     /// at `car`: the exact ones, or with the cycle's jitter (a pure
     /// function of the seed and cycle). With several candidates the draw
     /// moves the obstacle's cut of every candidate and offsets every
-    /// candidate's edges alike; the obstacle's track stays the tracker's,
-    /// as with one tube.
+    /// candidate's edges alike (a lane the moved cut leaves short of the
+    /// reach is dropped and counted as such); the obstacle's track stays
+    /// the tracker's, as with one tube.
     pub fn perceived_for(&self, t_s: f64, cycle: u64, car: &CarOnRoad) -> Perceived<'_> {
         let (exact, obstacle_present) = self.at(t_s);
         let mut perceived = Perceived {
@@ -361,11 +362,6 @@ mod tests {
     fn jitter_moves_every_candidate_alike_and_repeats_per_seed() {
         use crate::road::LaneChangeSide;
         use crate::tube::distance;
-        let jitter = JitterSettings {
-            edge_sigma_m: 0.05,
-            obstacle_sigma_m: 1.0,
-            seed: 7,
-        };
         let traffic = Traffic {
             lanes: vec![LaneChangeSide::Outside, LaneChangeSide::Inside],
             obstacle_speed_m_s: 0.0,
@@ -375,58 +371,58 @@ mod tests {
             .unwrap()
             .with_traffic(traffic, &TrafficNames::default())
             .unwrap();
-        let jittered = exact.clone().with_jitter(jitter).unwrap();
         let (t_s, cycle) = (0.3, 3);
-        let (plain, seen) = (exact.perceived(t_s, cycle), jittered.perceived(t_s, cycle));
-        assert!(seen.jitter_failure.is_none(), "{:?}", seen.jitter_failure);
-        assert_eq!(seen.candidates.len(), 2);
-        let draw = jitter.draw(cycle);
-        // Each candidate is the exact lane change with the obstacle moved by
-        // the draw, its edges offset by the draw's: re-derived here from a
-        // schedule whose obstacle sits where the draw put it.
-        let moved_road = RoadSpec {
-            obstacle_m: RoadSpec::default().obstacle_m + draw.obstacle_m,
-            ..RoadSpec::default()
-        };
-        let moved_schedule = TubeSchedule::new(&moved_road, 0.0)
-            .unwrap()
-            .with_traffic(exact.traffic().clone(), &TrafficNames::default())
-            .unwrap();
-        let moved = moved_schedule.perceived(t_s, cycle);
-        for ((got, at_moved), before) in seen
-            .candidates
-            .iter()
-            .zip(&moved.candidates)
-            .zip(&plain.candidates)
-        {
-            assert_eq!(got.side, at_moved.side);
-            assert_ne!(got.tube, before.tube, "{:?} not jittered", got.side);
-            got.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
-            let expected = offset_edges(&at_moved.tube, draw.left_edge_m, draw.right_edge_m);
-            assert_eq!(got.tube.left.len(), expected.left.len());
-            for (a, b) in got
-                .tube
-                .left
-                .iter()
-                .chain(&got.tube.right)
-                .zip(expected.left.iter().chain(&expected.right))
+        let plain = exact.perceived(t_s, cycle);
+        for seed in 1..=8 {
+            let jitter = JitterSettings {
+                edge_sigma_m: 0.05,
+                obstacle_sigma_m: 1.0,
+                seed,
+            };
+            let jittered = exact.clone().with_jitter(jitter).unwrap();
+            let seen = jittered.perceived(t_s, cycle);
+            assert!(seen.jitter_failure.is_none(), "{:?}", seen.jitter_failure);
+            assert_eq!(seen.candidates.len(), 2, "seed {seed}");
+            let draw = jitter.draw(cycle);
+            // Each candidate is the exact schedule's lane change cut where
+            // the draw moved the obstacle, its edges offset by the draw's.
+            let car = exact.cruising_car(t_s);
+            let cut_m = exact.obstacle_at(t_s) + draw.obstacle_m;
+            let (moved, _) = traffic::candidates(exact.road(), exact.traffic(), cut_m, t_s, &car);
+            assert_eq!(moved.len(), seen.candidates.len(), "seed {seed}");
+            for ((got, at_moved), before) in
+                seen.candidates.iter().zip(&moved).zip(&plain.candidates)
             {
-                assert!(
-                    distance(*a, *b) < 1e-9,
-                    "{:?}: {a:?} against {b:?}",
-                    got.side
-                );
+                assert_eq!(got.side, at_moved.side);
+                assert_ne!(got.tube, before.tube, "{:?} not jittered", got.side);
+                got.tube.validate(DEFAULT_MAX_QUADRANGLES).unwrap();
+                let expected = offset_edges(&at_moved.tube, draw.left_edge_m, draw.right_edge_m);
+                assert_eq!(got.tube.left.len(), expected.left.len(), "seed {seed}");
+                assert_eq!(got.tube.right.len(), expected.right.len(), "seed {seed}");
+                for (a, b) in got
+                    .tube
+                    .left
+                    .iter()
+                    .chain(&got.tube.right)
+                    .zip(expected.left.iter().chain(&expected.right))
+                {
+                    assert!(
+                        distance(*a, *b) < 1e-9,
+                        "seed {seed} {:?}: {a:?} against {b:?}",
+                        got.side
+                    );
+                }
             }
+            assert_eq!(*seen.tube, seen.candidates[0].tube);
+            // The tracker's obstacle is not jittered, as with one tube.
+            assert_eq!(seen.obstacle, plain.obstacle);
+            let again = jittered.perceived(t_s, cycle);
+            assert_eq!(again.candidates, seen.candidates, "not repeatable");
+            assert_ne!(
+                jittered.perceived(t_s, cycle + 1).candidates,
+                seen.candidates
+            );
         }
-        assert_eq!(*seen.tube, seen.candidates[0].tube);
-        // The tracker's obstacle is not jittered, as with one tube.
-        assert_eq!(seen.obstacle, plain.obstacle);
-        let again = jittered.perceived(t_s, cycle);
-        assert_eq!(again.candidates, seen.candidates, "not repeatable");
-        assert_ne!(
-            jittered.perceived(t_s, cycle + 1).candidates,
-            seen.candidates
-        );
     }
 
     #[test]
