@@ -113,20 +113,6 @@ impl BrakingModel {
         (full * full - lateral * lateral).max(0.0).sqrt()
     }
 
-    /// The friction under which brakes using `fraction` of it decelerate
-    /// at `deceleration_m_s2` on a curve of curvature `curvature_1_m` at
-    /// `speed_m_s`: the friction circle inverted, what a measured
-    /// deceleration says of the road.
-    pub fn friction_for_deceleration_on_curve(
-        deceleration_m_s2: f64,
-        speed_m_s: f64,
-        curvature_1_m: f64,
-        fraction: f64,
-    ) -> f64 {
-        let lateral = curvature_1_m.abs() * speed_m_s * speed_m_s;
-        deceleration_m_s2.hypot(lateral) / (fraction * GRAVITY_M_S2)
-    }
-
     /// Distance from the decision to standstill from `speed_m_s`, m: the
     /// delay at constant speed plus `v^2 / (2 a)`.
     pub fn stopping_distance_m(&self, speed_m_s: f64) -> Result<f64, BrakingError> {
@@ -448,15 +434,6 @@ mod tests {
             .closing_distance_on_curve_m(35.0, 0.0, f64::NAN)
             .unwrap_err();
         assert_eq!(error.name, "curvature_1_m");
-    }
-
-    #[test]
-    fn a_deceleration_measured_on_a_curve_gives_back_the_friction() {
-        let model = BrakingModel::new(0.7, 1.0, 0.0).unwrap();
-        let k = 1.0 / 250.0;
-        let a = model.deceleration_on_curve_m_s2(30.0, k);
-        let friction = BrakingModel::friction_for_deceleration_on_curve(a, 30.0, k, 1.0);
-        assert!(close(friction, 0.7, 1e-12), "{friction}");
     }
 
     #[test]

@@ -182,11 +182,7 @@ impl TubeSchedule {
             }];
             return perceived;
         }
-        let moved_m = obstacle_m - self.road.obstacle_m;
-        let road = RoadSpec {
-            end_m: self.road.end_m + moved_m,
-            ..self.road.clone()
-        };
+        let road = self.road_at(t_s);
         let cut_m = obstacle_m + draw.map_or(0.0, |d| d.obstacle_m);
         let (mut candidates, dropped) = traffic::candidates(&road, &self.traffic, cut_m, t_s, car);
         if let Some(draw) = &draw {
@@ -207,6 +203,17 @@ impl TubeSchedule {
     /// from its appearance on), m.
     pub fn obstacle_at(&self, t_s: f64) -> f64 {
         self.road.obstacle_m + self.traffic.obstacle_speed_m_s * (t_s - self.appears_s).max(0.0)
+    }
+
+    /// The road in the run's frame with the obstacle where it is at `t_s`,
+    /// the road's end moved on as far: what each cycle's tubes are cut from.
+    pub fn road_at(&self, t_s: f64) -> RoadSpec {
+        let obstacle_m = self.obstacle_at(t_s);
+        RoadSpec {
+            obstacle_m,
+            end_m: self.road.end_m + (obstacle_m - self.road.obstacle_m),
+            ..self.road.clone()
+        }
     }
 
     /// The road in the run's frame.

@@ -242,14 +242,13 @@ fn distance_outside_moving(
     t_s: f64,
     cg: Point,
 ) -> f64 {
-    let obstacle_m = schedule.obstacle_at(t_s);
+    let road = schedule.road_at(t_s);
     lanes
         .iter()
         .map(|lane| {
             let spec = RoadSpec {
-                obstacle_m,
-                end_m: lane.spec.end_m + (obstacle_m - lane.spec.obstacle_m),
-                ..lane.spec.clone()
+                side: lane.spec.side,
+                ..road.clone()
             };
             generate(&spec, &VehicleParams::default())
                 .map_or(f64::INFINITY, |s| s.tube.containment().distance_outside(cg))
