@@ -197,6 +197,23 @@ fn kills_during_start_up_do_not_brick_the_namespace() {
         stale_files += stale.1;
         files_max = files_max.max(iceoryx2_files(&root, &prefix).len());
     }
+    // A node the last kills left unfinished is kept by every start within
+    // iceoryx2's creation timeout of its making (its creator may still be
+    // at work, as far as a start can tell), and the runs above follow one
+    // another faster than that. One more start past the timeout must
+    // remove it, as any later start of the stack would.
+    std::thread::sleep(
+        iceoryx2::config::Config::default().global.creation_timeout + Duration::from_millis(500),
+    );
+    let last = lockstep_run(&mut processes, KILLS);
+    assert_eq!(
+        last.code,
+        Some(0),
+        "the run after the timeout failed: {}",
+        last.stdout
+    );
+    stale_nodes += last.stale.0;
+    stale_files += last.stale.1;
     let left = iceoryx2_files(&root, &prefix);
     // This run's global management segment outlives it by design; nothing
     // uses it once the run's processes are gone.
