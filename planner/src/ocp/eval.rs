@@ -241,14 +241,25 @@ pub fn ensure_values(layout: &Layout, data: &ProblemData, ws: &mut Workspace, x:
                     ks.accumulate(value)
                 }
             };
+            // Only the aggregates the layout reads: each costs an
+            // exponential per value.
             for axle in 0..2 {
                 for sign in [1.0, -1.0] {
-                    feed(&mut agg.objective, sign * slips[axle]);
-                    feed(&mut agg.slip[axle], sign * slips[axle]);
-                    feed(&mut ws.interval_slip[interval], sign * slips[axle]);
+                    let slip = sign * slips[axle];
+                    if layout.ks_objective {
+                        feed(&mut agg.objective, slip);
+                    }
+                    match layout.slip_rows {
+                        SlipRows::Ks => feed(&mut agg.slip[axle], slip),
+                        SlipRows::IntervalKs => feed(&mut ws.interval_slip[interval], slip),
+                        SlipRows::Epigraph | SlipRows::PerPoint => {}
+                    }
                 }
-                feed(&mut agg.edge[axle], edges[axle]);
-                feed(&mut ws.interval_edge[interval], edges[axle]);
+                match layout.edge_rows {
+                    EdgeRows::Ks => feed(&mut agg.edge[axle], edges[axle]),
+                    EdgeRows::IntervalKs => feed(&mut ws.interval_edge[interval], edges[axle]),
+                    EdgeRows::PerPoint => {}
+                }
             }
         }
     }
@@ -267,6 +278,7 @@ pub fn objective(
     if layout.epigraph {
         return Some(x[layout.epigraph_column()]);
     }
+    debug_assert!(layout.ks_objective, "a layout without its objective");
     ensure_values(layout, data, ws, x)
         .then(|| ws.aggregates.expect("values pass ran").objective.value())
 }
@@ -473,7 +485,7 @@ pub fn ensure_derivatives(
                     );
                 }
             }
-            if !layout.epigraph {
+            if layout.ks_objective {
                 let w = agg.objective.weight(alpha) - agg.objective.weight(-alpha);
                 axpy_prefix(
                     layout,
@@ -640,6 +652,7 @@ pub fn objective_gradient(
         out[layout.epigraph_column()] = 1.0;
         return true;
     }
+    debug_assert!(layout.ks_objective, "a layout without its objective");
     if !ensure_derivatives(layout, data, ws, x) {
         return false;
     }

@@ -59,6 +59,9 @@ pub struct Layout {
     pub axes: usize,
     pub controls: usize,
     pub epigraph: bool,
+    /// The KS objective is evaluated (false: the solver keeps its own peak
+    /// variable outside the layout, as the SQP does).
+    pub ks_objective: bool,
     pub variables: usize,
     pub slip_rows: SlipRows,
     pub edge_rows: EdgeRows,
@@ -175,6 +178,7 @@ impl Layout {
             axes,
             controls,
             epigraph,
+            ks_objective: !epigraph,
             variables: controls + usize::from(epigraph),
             slip_rows,
             edge_rows,
@@ -215,6 +219,13 @@ impl Layout {
 
     pub fn jacobian_nonzeros(&self) -> usize {
         self.row_offsets[self.constraints]
+    }
+
+    /// The same layout without the KS objective, for a solver that keeps
+    /// its own peak variable (its exponentials are a tenth of an evaluation).
+    pub fn without_objective(mut self) -> Self {
+        self.ks_objective = false;
+        self
     }
 
     pub fn epigraph_column(&self) -> usize {

@@ -102,7 +102,7 @@ struct WorkCounts {
 
 impl Sqp {
     pub fn new(options: &PlannerOptions, settings: SqpSettings) -> Self {
-        let layout = Layout::new(&sqp_options(options));
+        let layout = Layout::new(&sqp_options(options)).without_objective();
         let nc = layout.controls;
         let limits = &options.limits;
         let rows = QpRows::new(&layout, [limits.front_max_rad, limits.rear_max_rad]);
