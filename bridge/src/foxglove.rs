@@ -245,11 +245,14 @@ pub const OBSTACLE_ENTITY: &str = "obstacle";
 /// gives its rear's middle, the cube's pose is its centre.
 pub fn obstacle_cube(track: &ObstacleTrack) -> CubePrimitive {
     let half_m = 0.5 * track.assumed_length_m;
+    let (sin, cos) = track.heading_rad.sin_cos();
+    // Along the heading to the middle, then across to the centre (+ left).
+    let across_m = track.assumed_offset_m;
     CubePrimitive {
         pose: Pose {
             position: Vector3 {
-                x: track.x_m + half_m * track.heading_rad.cos(),
-                y: track.y_m + half_m * track.heading_rad.sin(),
+                x: track.x_m + half_m * cos - across_m * sin,
+                y: track.y_m + half_m * sin + across_m * cos,
                 z: 0.5 * OBSTACLE_HEIGHT_M,
             },
             orientation: Quaternion::yaw(track.heading_rad),

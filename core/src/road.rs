@@ -69,6 +69,12 @@ pub struct RoadSpec {
     pub step_m: f64,
     /// Speed of the car, m/s.
     pub speed_m_s: f64,
+    /// The obstacle's width, m (unset: the host lane's, blocking it).
+    #[serde(default)]
+    pub obstacle_width_m: Option<f64>,
+    /// Its centre's lateral offset from the host lane's centre, m (+ left).
+    #[serde(default)]
+    pub obstacle_offset_m: f64,
 }
 
 impl Default for RoadSpec {
@@ -87,6 +93,8 @@ impl Default for RoadSpec {
             end_m: 160.0,
             step_m: 2.0,
             speed_m_s: 35.0,
+            obstacle_width_m: None,
+            obstacle_offset_m: 0.0,
         }
     }
 }
@@ -154,15 +162,43 @@ impl RoadSpec {
     }
 
     /// The obstacle's footprint with its rear at arc length `obstacle_m`:
-    /// the host lane's width, [`OBSTACLE_LENGTH_M`] long.
+    /// [`Self::obstacle_lateral_m`] across, [`OBSTACLE_LENGTH_M`] long.
     pub fn obstacle_footprint(&self, obstacle_m: f64) -> [Point; 4] {
-        let half = self.lane_width_m / 2.0;
+        let (right, left) = self.obstacle_lateral_m();
         [
-            self.point(obstacle_m, -half),
-            self.point(obstacle_m + OBSTACLE_LENGTH_M, -half),
-            self.point(obstacle_m + OBSTACLE_LENGTH_M, half),
-            self.point(obstacle_m, half),
+            self.point(obstacle_m, right),
+            self.point(obstacle_m + OBSTACLE_LENGTH_M, right),
+            self.point(obstacle_m + OBSTACLE_LENGTH_M, left),
+            self.point(obstacle_m, left),
         ]
+    }
+
+    /// The obstacle's width, m: the host lane's unless set.
+    pub fn obstacle_width(&self) -> f64 {
+        self.obstacle_width_m.unwrap_or(self.lane_width_m)
+    }
+
+    /// The obstacle's right and left side, lateral offsets from the host
+    /// lane's centre, m (+ left).
+    pub fn obstacle_lateral_m(&self) -> (f64, f64) {
+        let half = self.obstacle_width() / 2.0;
+        (self.obstacle_offset_m - half, self.obstacle_offset_m + half)
+    }
+
+    /// The lateral interval (+ left) in the host lane where the CG passes
+    /// beside the obstacle (on the side with more room), if the car fits
+    /// there with `margin_m` on both sides.
+    pub fn host_lane_passage_m(&self) -> Option<(f64, f64)> {
+        let squeeze = VehicleParams::default().width_m / 2.0 + self.margin_m;
+        let half = self.lane_width_m / 2.0;
+        let (right, left) = self.obstacle_lateral_m();
+        let beside_right = (-half + squeeze, right - squeeze);
+        let beside_left = (left + squeeze, half - squeeze);
+        let room = |(low, high): (f64, f64)| high - low;
+        [beside_right, beside_left]
+            .into_iter()
+            .filter(|&passage| room(passage) >= 0.0)
+            .max_by(|a, b| room(*a).total_cmp(&room(*b)))
     }
 
     /// Heading of the host lane's centre at arc length `s_m`, rad (0 along
@@ -255,6 +291,24 @@ impl RoadSpec {
         }
         if !(self.end_m.is_finite() && self.end_m > self.obstacle_m + self.step_m) {
             return bad("end_m", self.end_m, "must lie beyond the obstacle");
+        }
+        if let Some(width) = self.obstacle_width_m {
+            if !(width.is_finite() && width > 0.0 && width <= self.lane_width_m) {
+                return bad(
+                    "obstacle_width_m",
+                    width,
+                    "must be positive and at most the lane's width",
+                );
+            }
+        }
+        let (right, left) = self.obstacle_lateral_m();
+        let half = self.lane_width_m / 2.0;
+        if !(self.obstacle_offset_m.is_finite() && right >= -half - 1e-9 && left <= half + 1e-9) {
+            return bad(
+                "obstacle_offset_m",
+                self.obstacle_offset_m,
+                "must keep the obstacle within the host lane",
+            );
         }
         Ok(())
     }

@@ -1,7 +1,8 @@
 //! Other road users and the candidate tubes they leave: one per
-//! neighbouring lane of the road (and the host lane when the obstacle is
-//! far enough), each cut where another vehicle will be over the horizon,
-//! or dropped when the cut leaves no room for the car's reach.
+//! neighbouring lane of the road (and the host lane when the obstacle
+//! leaves room beside it, or is beyond the reach), each cut where another
+//! vehicle will be over the horizon, or dropped when the cut leaves no
+//! room for the car's reach.
 //!
 //! Every vehicle keeps a constant speed along its lane. A cut covers the
 //! vehicle's whole swept extent over the horizon, grown by the car's own
@@ -190,18 +191,71 @@ pub fn candidates(
             _ => dropped += 1,
         }
     }
-    // The host lane, when the obstacle leaves room for the whole reach.
+    // The host lane, when the obstacle leaves room in it for the car to
+    // pass, or lies beyond the whole reach.
     let (front_m, _) = car_extent_m();
     let host_end_m = obstacle_m - front_m - spec.margin_m;
-    if host_end_m >= reach_m {
-        if let Some(tube) = host_tube(spec, host_end_m) {
-            out.push(CandidateTube {
-                side: CandidateSide::Host,
-                tube,
-            });
+    let host = match spec.host_lane_passage_m() {
+        Some(passage) => {
+            let sweep_m = traffic.obstacle_speed_m_s.max(0.0) * HORIZON_S;
+            host_lane_pass(spec, obstacle_m, passage, sweep_m)
         }
+        None if host_end_m >= reach_m => host_tube(spec, host_end_m),
+        None => None,
+    };
+    if let Some(tube) = host {
+        out.push(CandidateTube {
+            side: CandidateSide::Host,
+            tube,
+        });
     }
     (out, dropped)
+}
+
+/// The host lane past an obstacle that leaves room beside it: the CG
+/// keeps to `passage` (lateral interval, + left) from where the car's
+/// front would reach the obstacle's rear until its rear has cleared the
+/// obstacle's front (moved on by `sweep_m` over the horizon), each grown
+/// by the road's margin, with a transition of `spec.transition_m` at
+/// both ends; the host lane's full width elsewhere. Ends in the host lane.
+pub fn host_lane_pass(
+    spec: &RoadSpec,
+    obstacle_m: f64,
+    passage: (f64, f64),
+    sweep_m: f64,
+) -> Option<DrivableTube> {
+    let (front_m, rear_m) = car_extent_m();
+    let tr = spec.transition_m;
+    let narrow_from = obstacle_m - front_m - spec.margin_m;
+    let narrow_to = obstacle_m + crate::road::OBSTACLE_LENGTH_M + sweep_m + rear_m + spec.margin_m;
+    let special: Vec<f64> = [narrow_from - tr, narrow_from, narrow_to, narrow_to + tr]
+        .into_iter()
+        .filter(|s| (spec.start_m..=spec.end_m).contains(s))
+        .collect();
+    let n = ((spec.end_m - spec.start_m) / spec.step_m).ceil() as usize;
+    let mut stations: Vec<f64> = (0..=n)
+        .map(|i| spec.start_m + i as f64 * (spec.end_m - spec.start_m) / n as f64)
+        .filter(|s| special.iter().all(|p| (s - p).abs() > tr / 2.0))
+        .chain(special.iter().copied())
+        .collect();
+    stations.sort_by(f64::total_cmp);
+    stations.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    let full = edges(spec, true, false);
+    let (left, right) = stations
+        .iter()
+        .map(|&s| {
+            let beside = s >= narrow_from - 1e-9 && s <= narrow_to + 1e-9;
+            let (r, l) = if beside { passage } else { full };
+            (spec.point(s, l), spec.point(s, r))
+        })
+        .unzip();
+    let tube = DrivableTube {
+        left,
+        right,
+        target_lane: spec.lane_centre(0.0),
+    };
+    tube.validate(DEFAULT_MAX_QUADRANGLES).ok()?;
+    Some(tube)
 }
 
 /// The lateral interval (+ left, from the host lane's centre) of the CG in
@@ -388,6 +442,74 @@ mod tests {
         host.tube.check_start([0.0, 0.0], 105.0, 0.0).unwrap();
         let (near, _) = candidates(&spec(), &three_lanes(vec![]), 55.0, 0.0, &at_start());
         assert!(near.iter().all(|c| c.side != CandidateSide::Host));
+    }
+
+    /// An obstacle 0.6 m wide at the host lane's right edge leaves the car
+    /// (1.9 m wide, 0.5 m margins) a 0.15 m corridor for its CG on the left.
+    fn narrow_obstacle(width_m: f64, offset_m: f64) -> RoadSpec {
+        RoadSpec {
+            obstacle_width_m: Some(width_m),
+            obstacle_offset_m: offset_m,
+            ..spec()
+        }
+    }
+
+    #[test]
+    fn an_obstacle_that_leaves_room_gives_a_pass_in_the_host_lane() {
+        let road = narrow_obstacle(0.6, -1.5);
+        assert_eq!(road.host_lane_passage_m(), Some((0.25, 1.85 - 1.45)));
+        let (tubes, _) = candidates(&road, &three_lanes(vec![]), 55.0, 0.0, &at_start());
+        let sides: Vec<_> = tubes.iter().map(|c| c.side).collect();
+        assert_eq!(
+            sides,
+            [
+                CandidateSide::Outside,
+                CandidateSide::Inside,
+                CandidateSide::Host
+            ]
+        );
+        let host = &tubes[2].tube;
+        host.check_start([0.0, 0.0], 105.0, 0.0).unwrap();
+        let inside = |s: f64, lateral: f64| host.distance_outside(road.point(s, lateral)) <= 0.0;
+        // The full lane before and after; beside the obstacle only the
+        // corridor, from the front bumper reaching its rear (2.46 m + the
+        // margin) to the rear bumper clearing its front.
+        let (front_m, rear_m) = car_extent_m();
+        assert!(inside(30.0, 0.0) && inside(30.0, -0.4));
+        for s in [55.0 - front_m - 0.4, 57.0, 59.0 + rear_m + 0.4] {
+            assert!(inside(s, 0.32), "corridor at {s}");
+            assert!(
+                !inside(s, 0.2) && !inside(s, 0.45),
+                "only the corridor at {s}"
+            );
+        }
+        assert!(inside(59.0 + rear_m + 0.5 + 1.1, 0.0));
+        assert!(inside(120.0, -0.4));
+        assert_eq!(host.target_lane, road.lane_centre(0.0));
+        // A wider one leaves no room: no host candidate ahead of the reach.
+        let road = narrow_obstacle(1.2, -1.25);
+        assert_eq!(road.host_lane_passage_m(), None);
+        let (tubes, _) = candidates(&road, &three_lanes(vec![]), 55.0, 0.0, &at_start());
+        assert!(tubes.iter().all(|c| c.side != CandidateSide::Host));
+    }
+
+    #[test]
+    fn a_moving_obstacle_s_pass_covers_where_it_drives_over_the_horizon() {
+        let road = narrow_obstacle(0.6, 1.5);
+        let traffic = Traffic {
+            obstacle_speed_m_s: 10.0,
+            ..three_lanes(vec![])
+        };
+        let (tubes, _) = candidates(&road, &traffic, 55.0, 0.0, &at_start());
+        let host = &tubes
+            .iter()
+            .find(|c| c.side == CandidateSide::Host)
+            .unwrap()
+            .tube;
+        // Beside it at its last position of the horizon (85-89 m): only on the right.
+        let (_, rear_m) = car_extent_m();
+        assert!(host.distance_outside(road.point(89.0 + rear_m + 0.4, 0.0)) > 0.0);
+        assert!(host.distance_outside(road.point(89.0 + rear_m + 0.4, -0.32)) <= 0.0);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use crate::state::{StateVector, SteeringRates};
 use crate::tube::DrivableTube;
 
 /// Version of the wire format; bumped on every incompatible change.
-pub const WIRE_VERSION: u16 = 5;
+pub const WIRE_VERSION: u16 = 6;
 
 /// Largest encoded message accepted, bytes (a tube of the default maximum
 /// quadrangles is about 130 KiB; a tube message carries up to four: its
@@ -104,17 +104,21 @@ pub struct ObstacleTrack {
     /// Added in version 5.
     pub heading_rad: f64,
     /// The footprint perception assumes, m (it measures none): along its
-    /// heading from the rear, and across, centred on the host lane. Added
-    /// in version 5.
+    /// heading from the rear, and across. Added in version 5.
     pub assumed_length_m: f64,
     pub assumed_width_m: f64,
+    /// The footprint's centre across, from the host lane's centre, m (+
+    /// left of its heading; 0: centred, the width the lane's blocks it).
+    /// Added in version 6.
+    pub assumed_offset_m: f64,
 }
 
 impl ObstacleTrack {
     /// The obstacle with its rear at arc length `obstacle_m` of the host
     /// lane's centre of `road`, tracked from a car whose CG is at arc
     /// length `car_arc_m`, with the footprint the road generator gives it
-    /// ([`crate::road::OBSTACLE_LENGTH_M`] long, the lane's width).
+    /// ([`crate::road::OBSTACLE_LENGTH_M`] long, the road's obstacle width
+    /// and offset).
     pub fn on_host_lane(road: &RoadSpec, obstacle_m: f64, car_arc_m: f64, speed_m_s: f64) -> Self {
         let [x_m, y_m] = road.point(obstacle_m, 0.0);
         Self {
@@ -124,7 +128,8 @@ impl ObstacleTrack {
             y_m,
             heading_rad: road.heading_rad(obstacle_m),
             assumed_length_m: crate::road::OBSTACLE_LENGTH_M,
-            assumed_width_m: road.lane_width_m,
+            assumed_width_m: road.obstacle_width(),
+            assumed_offset_m: road.obstacle_offset_m,
         }
     }
 }
@@ -482,6 +487,7 @@ impl WireMessage for TubeMsg {
                 &track.heading_rad,
                 &track.assumed_length_m,
                 &track.assumed_width_m,
+                &track.assumed_offset_m,
             ];
             if !finite(values) {
                 return Err(DecodeError::NotFinite {
@@ -671,6 +677,7 @@ mod tests {
             heading_rad: -0.11,
             assumed_length_m: crate::road::OBSTACLE_LENGTH_M,
             assumed_width_m: 3.7,
+            assumed_offset_m: 0.0,
         }
     }
 

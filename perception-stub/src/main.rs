@@ -119,6 +119,19 @@ struct Args {
     /// in [2, 1000].
     #[arg(long, value_name = "M", default_value_t = 55.0)]
     obstacle: f64,
+    /// The obstacle's width, m, in [0.1, lane width] (default: the lane's,
+    /// blocking the host lane; a narrower one may leave room to pass in it).
+    #[arg(long, value_name = "M")]
+    obstacle_width: Option<f64>,
+    /// The obstacle's centre, m left of the host lane's centre (negative:
+    /// right), keeping it within the host lane.
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    obstacle_offset: f64,
     /// The car's speed, m/s, in [5, 70] (as `vehicle-sim --speed`; the
     /// tubes cover its reach, and the obstacle appears where the car
     /// cruising at it meets it).
@@ -152,7 +165,7 @@ struct Args {
     jitter_seed: u64,
     /// A TOML scenario file (`speed_m_s`, `obstacle_appears_s`, `obstacle_speed_m_s`,
     /// `[road]` radius_m, straight, turn, side, lanes, lane_width_m,
-    /// obstacle_m, `[jitter]` edge_sigma_m, obstacle_sigma_m, seed,
+    /// obstacle_m, obstacle_width_m, obstacle_offset_m, `[jitter]` edge_sigma_m, obstacle_sigma_m, seed,
     /// `[[vehicle]]` lane, position_m, speed_m_s, length_m); it overrides the flags.
     #[arg(long, value_name = "FILE")]
     scenario_file: Option<PathBuf>,
@@ -189,6 +202,8 @@ fn run(args: &Args) -> Result<(), Failure> {
         side: args.side.side.into(),
         lane_width_m: args.lane_width,
         obstacle_m: args.obstacle,
+        obstacle_width_m: args.obstacle_width,
+        obstacle_offset_m: args.obstacle_offset,
         speed_m_s: args.speed,
         ..RoadSpec::default()
     };

@@ -266,3 +266,49 @@ fn the_decision_cap_bounds_a_candidates_recovery_too() {
     let c = inside(&decided);
     assert_eq!(c.iterations, 0, "{c:?}");
 }
+
+/// A 0.6 m obstacle at the host lane's right edge, 55 m ahead, leaves room
+/// to pass it in the host lane: perception offers that pass beside the
+/// lane change, and the pass keeps far more grip, so the car swerves in
+/// its lane instead of changing lanes.
+#[test]
+fn an_obstacle_that_leaves_room_is_passed_in_the_host_lane() {
+    use cis_core::traffic::{candidates, CarOnRoad, Traffic};
+    let road = RoadSpec {
+        obstacle_width_m: Some(0.6),
+        obstacle_offset_m: -1.5,
+        ..RoadSpec::default()
+    };
+    let traffic = Traffic::single(LaneChangeSide::Outside);
+    let car = CarOnRoad {
+        arc_m: 0.0,
+        speed_m_s: 35.0,
+    };
+    let (offered, dropped) = candidates(&road, &traffic, 55.0, 0.0, &car);
+    assert_eq!(dropped, 0);
+    let sides: Vec<_> = offered.iter().map(|c| c.side).collect();
+    assert_eq!(sides, [CandidateSide::Outside, CandidateSide::Host]);
+    let (mut message, state) = message_on(&road, 55.0, &[LaneChangeSide::Outside]);
+    message.candidates = offered;
+    let mut decider = decider();
+    let decided = decider.cycle(0, &state, &message);
+    let report = |side| {
+        *decided
+            .record
+            .candidates
+            .iter()
+            .find(|c| c.side == side)
+            .unwrap()
+    };
+    let (host, outside) = (report(CandidateSide::Host), report(CandidateSide::Outside));
+    println!("host {host:?}\noutside {outside:?}");
+    assert!(host.verified && outside.verified);
+    assert!(host.peak_slip_deg.unwrap() < outside.peak_slip_deg.unwrap());
+    assert_eq!(decided.record.decision, DecisionKind::Steer);
+    assert_eq!(decided.record.side, Some(CandidateSide::Host));
+    assert_eq!(decided.command.kind, CommandKind::Plan);
+    assert!(!decided.command.brake_request);
+    // Verified against the pass's tube: beside the obstacle, in its corridor.
+    let plan = decided.command.plan.as_ref().unwrap();
+    assert!(plan.verdict.feasible);
+}

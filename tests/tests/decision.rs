@@ -406,6 +406,85 @@ fn with_the_outside_lane_free_the_lower_peak_is_taken() {
     );
 }
 
+/// A 0.5 m obstacle at the host lane's right edge leaves a 0.3 m corridor
+/// for the CG beside it (0.14 m inside the planner's back-off): perception offers the pass in the host lane with the lane
+/// changes, the planner takes it (the lowest peak by far), and the car
+/// passes the obstacle without leaving its lane; the sim judges the run
+/// against the pass's tube.
+#[test]
+fn an_obstacle_that_leaves_room_is_passed_within_the_host_lane() {
+    let run = run(
+        "decision-host-pass",
+        &[
+            "--lanes",
+            "outside,inside",
+            "--obstacle-width",
+            "0.5",
+            "--obstacle-offset",
+            "-1.6",
+        ],
+        "3",
+    );
+    let first = &run.audit[0];
+    assert_eq!(first["decision"]["decision"], "steer", "{}", run.context());
+    assert_eq!(
+        first["decision"]["side"],
+        "host",
+        "{first}\n{}",
+        run.context()
+    );
+    let peak = |side: &str| candidate(first, side).and_then(|c| c["peak_slip_deg"].as_f64());
+    let (host, outside) = (peak("host").unwrap(), peak("outside").unwrap());
+    println!("first cycle: host {host:.3} deg, outside {outside:.3} deg");
+    assert!(host < outside, "{first}");
+    assert!(
+        run.audit
+            .iter()
+            .all(|l| l["decision"]["side"] == "host" || l["decision"]["decision"] == "cruise"),
+        "no switch: {:?}",
+        run.decisions()
+    );
+    assert!(run.sim_succeeded, "{}", run.context());
+    assert!(
+        run.sim_stdout.contains("host"),
+        "the sim judges the host lane's pass: {}",
+        run.sim_stdout
+    );
+    let offset = run.final_offset_m();
+    assert!(offset.abs() < 0.45, "left the host lane: {offset:.2} m");
+    // The body clears the obstacle as it passes (its footprint as
+    // perception assumes it), and stays in the host lane while beside it.
+    let road = RoadSpec {
+        obstacle_width_m: Some(0.5),
+        obstacle_offset_m: -1.6,
+        ..RoadSpec::default()
+    };
+    let obstacle = road.obstacle_footprint(55.0);
+    let (params, body) = (VehicleParams::default(), BodyGeometry::default());
+    let rows = run.trajectory["trajectory"].as_array().unwrap();
+    let clearance = rows
+        .iter()
+        .map(|row| {
+            let values: Vec<f64> = row.as_array().unwrap()[1..9]
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let state: cis_core::state::StateVector = values.try_into().unwrap();
+            polygon_clearance(&body.footprint(&params, &state), &obstacle)
+        })
+        .fold(f64::INFINITY, f64::min);
+    println!("smallest body clearance to the obstacle {clearance:.3} m");
+    assert!(clearance > 0.0, "the body touched the obstacle");
+    let passed = rows
+        .last()
+        .and_then(|r| r[0].as_f64())
+        .is_some_and(|t_s| t_s * 35.0 > 55.0 + 4.0 + 2.5);
+    assert!(
+        passed,
+        "the run ends before the car has passed the obstacle"
+    );
+}
+
 #[test]
 fn both_neighbouring_lanes_blocked_brake_fully_and_flag_it() {
     let others = [

@@ -66,6 +66,10 @@ pub struct RoadOverrides {
     pub side: Option<crate::road::LaneChangeSide>,
     pub lane_width_m: Option<f64>,
     pub obstacle_m: Option<f64>,
+    /// The obstacle's width, m (unset: the lane's, blocking the host lane).
+    pub obstacle_width_m: Option<f64>,
+    /// Its centre's offset from the host lane's centre, m (+ left).
+    pub obstacle_offset_m: Option<f64>,
     /// The neighbouring lanes that exist, in order of preference (unset:
     /// the flag's, by default the one lane of `side`).
     pub lanes: Option<Vec<crate::road::LaneChangeSide>>,
@@ -90,6 +94,12 @@ impl RoadOverrides {
         }
         if let Some(d) = self.obstacle_m {
             spec.obstacle_m = d;
+        }
+        if let Some(w) = self.obstacle_width_m {
+            spec.obstacle_width_m = Some(w);
+        }
+        if let Some(y) = self.obstacle_offset_m {
+            spec.obstacle_offset_m = y;
         }
     }
 }
@@ -176,6 +186,8 @@ pub struct InputNames {
     pub radius: String,
     pub lane_width: String,
     pub obstacle: String,
+    pub obstacle_width: String,
+    pub obstacle_offset: String,
     pub appears: String,
     pub speed: String,
 }
@@ -187,6 +199,8 @@ impl Default for InputNames {
             radius: "--radius".into(),
             lane_width: "--lane-width".into(),
             obstacle: "--obstacle".into(),
+            obstacle_width: "--obstacle-width".into(),
+            obstacle_offset: "--obstacle-offset".into(),
             appears: "--obstacle-appears".into(),
             speed: "--speed".into(),
         }
@@ -200,6 +214,9 @@ pub const LANE_WIDTH_RANGE_M: (f64, f64) = (2.5, 10.0);
 /// tube then reaches [`TUBE_LENGTH_PAST_OBSTACLE_M`] beyond it, which with
 /// the largest appearance time stays far below the wire's size limit.
 pub const OBSTACLE_RANGE_M: (f64, f64) = (2.0, 1000.0);
+/// The narrowest obstacle accepted, m (its width is at most the lane's,
+/// and its offset keeps it within the host lane).
+pub const OBSTACLE_MIN_WIDTH_M: f64 = 0.1;
 /// When the obstacle appears, s (the sim runs at most 600 s; a later
 /// obstacle would need a tube tens of km long).
 pub const APPEARS_RANGE_S: (f64, f64) = (0.0, 120.0);
@@ -225,6 +242,24 @@ pub fn check_ranges(
     if let Some(radius) = spec.radius_m {
         checks.insert(0, (&names.radius, radius, RADIUS_RANGE_M, "m"));
     }
+    // The obstacle within the host lane (after the lane's width is known good).
+    let lane_m = spec.lane_width_m;
+    let width_m = spec.obstacle_width();
+    let room_m = ((lane_m - width_m) / 2.0).max(0.0);
+    if spec.obstacle_width_m.is_some() {
+        checks.push((
+            &names.obstacle_width,
+            width_m,
+            (OBSTACLE_MIN_WIDTH_M, lane_m),
+            "m",
+        ));
+    }
+    checks.push((
+        &names.obstacle_offset,
+        spec.obstacle_offset_m,
+        (-room_m, room_m),
+        "m",
+    ));
     for (name, value, (min, max), unit) in checks {
         // Written so that NaN fails too.
         if !(value >= min && value <= max) {
@@ -371,6 +406,12 @@ impl PerceptionInputs {
         }
         if road.obstacle_m.is_some() {
             self.names.obstacle = key("road.obstacle_m");
+        }
+        if road.obstacle_width_m.is_some() {
+            self.names.obstacle_width = key("road.obstacle_width_m");
+        }
+        if road.obstacle_offset_m.is_some() {
+            self.names.obstacle_offset = key("road.obstacle_offset_m");
         }
         if let Some(speed_m_s) = scenario.speed_m_s {
             self.spec.speed_m_s = speed_m_s;

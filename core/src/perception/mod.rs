@@ -70,14 +70,36 @@ impl TubeSchedule {
         for tube in [&plain, &with_obstacle] {
             check_publishable(&[tube], spec, appears_s)?;
         }
-        Ok(Self {
+        let schedule = Self {
             appears_s,
             traffic: Traffic::single(spec.side),
             road: shifted,
             plain,
             with_obstacle,
             jitter: JitterSettings::default(),
-        })
+        };
+        schedule.check_candidates()?;
+        Ok(schedule)
+    }
+
+    /// The message with every candidate at the appearance (the longest:
+    /// free lanes) must fit the wire.
+    fn check_candidates(&self) -> Result<(), ScenarioError> {
+        let free = Traffic {
+            vehicles: Vec::new(),
+            ..self.traffic.clone()
+        };
+        let car = self.cruising_car(self.appears_s);
+        let (tubes, _) = traffic::candidates(
+            &self.road,
+            &free,
+            self.road.obstacle_m,
+            self.appears_s,
+            &car,
+        );
+        let mut all: Vec<&DrivableTube> = vec![&self.plain];
+        all.extend(tubes.iter().map(|c| &c.tube));
+        check_publishable(&all, &self.road, self.appears_s)
     }
 
     /// Jitters the perceived tubes from cycle to cycle (checked first).
@@ -97,22 +119,7 @@ impl TubeSchedule {
     ) -> Result<Self, ScenarioError> {
         check_traffic(&traffic, names)?;
         self.traffic = traffic;
-        // The longest candidates come with free lanes at the appearance.
-        let free = Traffic {
-            vehicles: Vec::new(),
-            ..self.traffic.clone()
-        };
-        let car = self.cruising_car(self.appears_s);
-        let (tubes, _) = traffic::candidates(
-            &self.road,
-            &free,
-            self.road.obstacle_m,
-            self.appears_s,
-            &car,
-        );
-        let mut all: Vec<&DrivableTube> = vec![&self.plain];
-        all.extend(tubes.iter().map(|c| &c.tube));
-        check_publishable(&all, &self.road, self.appears_s)?;
+        self.check_candidates()?;
         Ok(self)
     }
 
@@ -156,7 +163,9 @@ impl TubeSchedule {
             obstacle: None,
         };
         let draw = (!self.jitter.is_off()).then(|| self.jitter.draw(cycle));
-        let single = self.traffic.is_single();
+        // An obstacle that leaves room in the host lane adds that lane's
+        // candidate: the several-candidate path.
+        let single = self.traffic.is_single() && self.road.host_lane_passage_m().is_none();
         if let Some(draw) = draw.as_ref().filter(|_| single || !obstacle_present) {
             match jittered_tube(&self.road, obstacle_present, draw) {
                 Ok(tube) => perceived.tube = Cow::Owned(tube),
@@ -310,6 +319,7 @@ fn check_publishable(
             heading_rad: f64::MAX,
             assumed_length_m: f64::MAX,
             assumed_width_m: f64::MAX,
+            assumed_offset_m: f64::MAX,
         }),
     };
     let mut buffer = vec![0; MAX_MESSAGE_BYTES];

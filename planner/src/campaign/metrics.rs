@@ -15,6 +15,7 @@ use cis_core::model::slip_angles_rad;
 use cis_core::perception::TubeSchedule;
 use cis_core::road::{generate, RoadSpec, Scenario};
 use cis_core::state::{StateVector, U, V, X, Y};
+use cis_core::traffic::host_lane_pass;
 use cis_core::tube::Point;
 use cis_core::VehicleParams;
 use serde::{Deserialize, Serialize};
@@ -109,9 +110,13 @@ impl RunMetrics {
 
 /// What a run is judged against.
 pub struct Surroundings<'a> {
-    /// The lanes the run may use, each a lane change's scenario (at least
-    /// one): the CG must be inside one's tube, the body on one's road.
+    /// The lanes the run may use, each a lane change's scenario: the CG
+    /// must be inside one's tube (or the host pass's), the body on one's road.
     pub lanes: Vec<&'a Scenario>,
+    /// The pass beside the obstacle in the host lane, when the run took it
+    /// (the first lane's scenario with the pass's tube). With no lane
+    /// change, the first lane.
+    pub host_pass: Option<&'a Scenario>,
     /// With a scenario file's perception: the obstacle where it is at each
     /// sample (it may move: then each lane's tube is the one with the
     /// obstacle there) and the other vehicles' true positions.
@@ -129,6 +134,7 @@ pub fn judge(
 ) -> RunMetrics {
     let around = Surroundings {
         lanes: vec![scenario],
+        host_pass: None,
         schedule: None,
     };
     judge_in(states, params, body, &around, commands)
@@ -143,9 +149,15 @@ pub fn judge_in(
     around: &Surroundings<'_>,
     commands: CommandCounts,
 ) -> RunMetrics {
-    let first = around.lanes[0];
-    let containments: Vec<_> = around.lanes.iter().map(|l| l.tube.containment()).collect();
-    let edges: Vec<_> = around.lanes.iter().map(|l| road_edges(l)).collect();
+    let judged: Vec<&Scenario> = around
+        .lanes
+        .iter()
+        .copied()
+        .chain(around.host_pass)
+        .collect();
+    let first = judged[0];
+    let containments: Vec<_> = judged.iter().map(|l| l.tube.containment()).collect();
+    let edges: Vec<_> = judged.iter().map(|l| road_edges(l)).collect();
     let vehicles = around
         .schedule
         .map_or(&[][..], |s| &s.traffic().vehicles[..]);
@@ -172,7 +184,7 @@ pub fn judge_in(
         m.peak_rear_slip_deg = m.peak_rear_slip_deg.max(rear.to_degrees().abs());
         let cg = [state[X], state[Y]];
         let outside = match moving {
-            Some(schedule) => distance_outside_moving(&around.lanes, schedule, t_s, cg),
+            Some(schedule) => distance_outside_moving(around, schedule, t_s, cg),
             None => containments
                 .iter()
                 .map(|c| c.distance_outside(cg))
@@ -233,26 +245,32 @@ pub fn judge_in(
 }
 
 /// With a moving obstacle: the CG's distance outside the nearest of the
-/// lanes' tubes generated with the obstacle where it is at `t_s`, as
-/// perception generates a free lane's tube each cycle. A tube that cannot
+/// lanes' tubes (and the host pass's) generated with the obstacle where it
+/// is at `t_s`, as perception generates a free lane's tube each cycle. A tube that cannot
 /// be generated counts as infinitely far (the run fails, not passes).
 fn distance_outside_moving(
-    lanes: &[&Scenario],
+    around: &Surroundings<'_>,
     schedule: &TubeSchedule,
     t_s: f64,
     cg: Point,
 ) -> f64 {
     let road = schedule.road_at(t_s);
+    let lanes = around.lanes.iter().map(|lane| {
+        let spec = RoadSpec {
+            side: lane.spec.side,
+            ..road.clone()
+        };
+        generate(&spec, &VehicleParams::default())
+            .map(|s| s.tube)
+            .ok()
+    });
+    let host_pass = around.host_pass.map(|_| {
+        road.host_lane_passage_m()
+            .and_then(|passage| host_lane_pass(&road, road.obstacle_m, passage, 0.0))
+    });
     lanes
-        .iter()
-        .map(|lane| {
-            let spec = RoadSpec {
-                side: lane.spec.side,
-                ..road.clone()
-            };
-            generate(&spec, &VehicleParams::default())
-                .map_or(f64::INFINITY, |s| s.tube.containment().distance_outside(cg))
-        })
+        .chain(host_pass)
+        .map(|tube| tube.map_or(f64::INFINITY, |t| t.containment().distance_outside(cg)))
         .fold(f64::INFINITY, f64::min)
 }
 

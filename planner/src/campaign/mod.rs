@@ -76,6 +76,7 @@ pub struct RunDecisions {
     #[serde(flatten)]
     pub tally: crate::audit::DecisionTally,
     /// The lanes the run was judged in: those it steered into (a verified
-    /// or a recovery plan), else the first of the road's lanes.
-    pub judged_lanes: Vec<cis_core::road::LaneChangeSide>,
+    /// or a recovery plan; `host`: the pass beside the obstacle in the
+    /// host lane), else the first of the road's lanes.
+    pub judged_lanes: Vec<cis_core::wire::CandidateSide>,
 }

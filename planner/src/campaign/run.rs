@@ -10,7 +10,7 @@ use cis_core::random::{stream, unit};
 use cis_core::road::{generate, LaneChangeSide, RoadError, RoadSpec, Scenario};
 use cis_core::sensor::{NoiseSigmas, Sensor, SensorError, SensorSettings};
 use cis_core::state::{StateVector, SteeringRates, U, X, Y};
-use cis_core::traffic::{arc_along_host, CarOnRoad};
+use cis_core::traffic::{self, arc_along_host, CarOnRoad};
 use cis_core::wire::{CandidateSide, DecisionKind};
 use cis_core::{SteeringLimits, VehicleParams};
 use rand::Rng;
@@ -69,6 +69,9 @@ pub struct ScenarioPerception {
     /// scenario (in the run's frame, the obstacle where the car meets it),
     /// in the road's order.
     pub lanes: Vec<(LaneChangeSide, Scenario)>,
+    /// With an obstacle that leaves room beside it: the pass in the host
+    /// lane, as the first lane's scenario with the pass's tube.
+    pub host_pass: Option<Scenario>,
 }
 
 impl ScenarioPerception {
@@ -84,8 +87,20 @@ impl ScenarioPerception {
                 };
                 generate(&spec, &VehicleParams::default()).map(|s| (side, s))
             })
-            .collect::<Result<_, _>>()?;
-        Ok(Self { schedule, lanes })
+            .collect::<Result<Vec<_>, _>>()?;
+        let road = schedule.road();
+        let host_pass = road.host_lane_passage_m().and_then(|passage| {
+            let tube = traffic::host_lane_pass(road, road.obstacle_m, passage, 0.0)?;
+            Some(Scenario {
+                tube,
+                ..lanes[0].1.clone()
+            })
+        });
+        Ok(Self {
+            schedule,
+            lanes,
+            host_pass,
+        })
     }
 
     /// The first lane's scenario: where the car starts, and the plots' road.
@@ -94,8 +109,10 @@ impl ScenarioPerception {
     }
 
     /// The lanes steered into (a verified or a recovery plan's side; the
-    /// host lane counts as the first lane), else the first lane.
-    fn judged_lanes(&self, trace: &LoopTrace) -> Vec<LaneChangeSide> {
+    /// host lane, without a pass beside the obstacle, counts as the first
+    /// lane), else the first lane.
+    fn judged_lanes(&self, trace: &LoopTrace) -> Vec<CandidateSide> {
+        let first = candidate_side(self.lanes[0].0);
         let mut sides = Vec::new();
         for record in trace.cycles.iter().filter_map(|c| c.decision.as_ref()) {
             let steered = matches!(
@@ -103,9 +120,8 @@ impl ScenarioPerception {
                 DecisionKind::Steer | DecisionKind::NoneFeasible
             );
             let side = match record.side.filter(|_| steered) {
-                Some(CandidateSide::Outside) => LaneChangeSide::Outside,
-                Some(CandidateSide::Inside) => LaneChangeSide::Inside,
-                Some(CandidateSide::Host) => self.lanes[0].0,
+                Some(CandidateSide::Host) if self.host_pass.is_none() => first,
+                Some(side) => side,
                 None => continue,
             };
             if !sides.contains(&side) {
@@ -113,15 +129,20 @@ impl ScenarioPerception {
             }
         }
         if sides.is_empty() {
-            sides.push(self.lanes[0].0);
+            sides.push(first);
         }
         sides
     }
 
-    fn lane(&self, side: LaneChangeSide) -> &Scenario {
+    fn lane(&self, side: CandidateSide) -> &Scenario {
+        let lane = match side {
+            CandidateSide::Outside => LaneChangeSide::Outside,
+            CandidateSide::Inside => LaneChangeSide::Inside,
+            CandidateSide::Host => return self.host_pass.as_ref().unwrap_or(self.first_lane()),
+        };
         self.lanes
             .iter()
-            .find(|(s, _)| *s == side)
+            .find(|(s, _)| *s == lane)
             .map_or(self.first_lane(), |(_, scenario)| scenario)
     }
 }
@@ -279,11 +300,21 @@ impl CampaignSetup {
         };
         let around = match (&self.perception, &decisions) {
             (Some(p), Some(d)) => Surroundings {
-                lanes: d.judged_lanes.iter().map(|&side| p.lane(side)).collect(),
+                lanes: d
+                    .judged_lanes
+                    .iter()
+                    .filter(|&&side| side != CandidateSide::Host)
+                    .map(|&side| p.lane(side))
+                    .collect(),
+                host_pass: p
+                    .host_pass
+                    .as_ref()
+                    .filter(|_| d.judged_lanes.contains(&CandidateSide::Host)),
                 schedule: Some(&p.schedule),
             },
             _ => Surroundings {
                 lanes: vec![&self.scenario],
+                host_pass: None,
                 schedule: None,
             },
         };
@@ -402,5 +433,13 @@ impl CampaignSetup {
             judged_lanes: perception.judged_lanes(&trace),
         };
         Ok((trace, decider.estimate(), decisions))
+    }
+}
+
+/// A lane change's side as the decision names it.
+fn candidate_side(side: LaneChangeSide) -> CandidateSide {
+    match side {
+        LaneChangeSide::Outside => CandidateSide::Outside,
+        LaneChangeSide::Inside => CandidateSide::Inside,
     }
 }
