@@ -183,6 +183,46 @@ fn a_moving_obstacle_is_judged_where_it_is_at_each_sample() {
     std::fs::remove_dir_all(out).ok();
 }
 
+/// A narrow obstacle at the lane's edge is passed in the host lane, and
+/// the run is judged against the pass's tube (beyond the obstacle a lane
+/// change's tube holds only the target lane: the run would fail there).
+#[test]
+fn a_pass_in_the_host_lane_is_judged_against_its_tube() {
+    let out = out_dir("host-pass");
+    let output = campaign(
+        &[
+            "--runs",
+            "3",
+            "--seed",
+            "1",
+            "--jobs",
+            "2",
+            "--plant-distribution",
+            "deploy/campaign/d0.toml",
+            "--scenario-file",
+            "deploy/campaign/scenarios/narrow-obstacle.toml",
+        ],
+        &out,
+    );
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let records = lines(&runs(&out));
+    assert_eq!(records.len(), 3);
+    for r in records {
+        let cycles = r["decisions"]["decisions"].as_object().unwrap();
+        assert!(cycles["steer host"].as_u64().unwrap() > 0, "{r}");
+        assert_eq!(
+            r["decisions"]["judged_lanes"],
+            serde_json::json!(["host"]),
+            "{r}"
+        );
+        let outside_m = r["metrics"]["worst_cg_outside_m"].as_f64().unwrap();
+        assert!(outside_m <= 0.0, "CG {outside_m} m outside: {r}");
+        assert!(r["metrics"]["body_obstacle_clearance_m"].as_f64().unwrap() > 0.0);
+        assert_eq!(r["passed"], true, "{r}");
+    }
+    std::fs::remove_dir_all(out).ok();
+}
+
 /// Replays run `index` of the campaign `base` alone (`--only-run`) into
 /// the directory `name` and checks its record is the campaign's `record`
 /// (but for the replay command); the directory, for more checks.
