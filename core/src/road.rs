@@ -44,8 +44,12 @@ pub const SPEED_RANGE_M_S: (f64, f64) = (5.0, 70.0);
 pub const RADIUS_RANGE_M: (f64, f64) = (20.0, 100_000.0);
 
 /// The obstacle's length along the host lane that perception assumes (it
-/// measures none), m; its width is the host lane's.
+/// measures none), m; its width is the road's (`RoadSpec::obstacle_width`).
 pub const OBSTACLE_LENGTH_M: f64 = 4.0;
+
+/// The narrowest corridor for the CG beside an obstacle that counts as
+/// room to pass it, m (a narrower one makes a degenerate tube).
+pub const MIN_PASSAGE_M: f64 = 0.05;
 
 /// Geometry of the generated road and tube.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,7 +112,7 @@ pub struct Scenario {
     pub initial_state: StateVector,
     /// The painted lane lines (unsqueezed), for plots: right edge, middle, left edge.
     pub lane_lines: Vec<Vec<Point>>,
-    /// Corners of the obstacle's footprint (the host lane's width,
+    /// Corners of the obstacle's footprint (its width and offset,
     /// [`OBSTACLE_LENGTH_M`] long).
     pub obstacle: [Point; 4],
 }
@@ -187,7 +191,7 @@ impl RoadSpec {
 
     /// The lateral interval (+ left) in the host lane where the CG passes
     /// beside the obstacle (on the side with more room), if the car fits
-    /// there with `margin_m` on both sides.
+    /// there with `margin_m` on both sides and [`MIN_PASSAGE_M`] to spare.
     pub fn host_lane_passage_m(&self) -> Option<(f64, f64)> {
         let squeeze = VehicleParams::default().width_m / 2.0 + self.margin_m;
         let half = self.lane_width_m / 2.0;
@@ -197,7 +201,7 @@ impl RoadSpec {
         let room = |(low, high): (f64, f64)| high - low;
         [beside_right, beside_left]
             .into_iter()
-            .filter(|&passage| room(passage) >= 0.0)
+            .filter(|&passage| room(passage) >= MIN_PASSAGE_M)
             .max_by(|a, b| room(*a).total_cmp(&room(*b)))
     }
 

@@ -9,7 +9,8 @@
 //! extent ahead of and behind its CG (the tube is the CG's) and the road's
 //! margin: the car's CG outside it never touches the vehicle at any time
 //! of the horizon, whatever the timing. The obstacle moves forwards only,
-//! so the host lane from its present position on stays blocked.
+//! so the host lane from its present position on stays blocked, but for a
+//! corridor beside a narrow obstacle.
 
 use crate::body::BodyGeometry;
 use crate::road::{generate, LaneChangeSide, RoadSpec, Turn};
@@ -195,14 +196,15 @@ pub fn candidates(
     // pass, or lies beyond the whole reach.
     let (front_m, _) = car_extent_m();
     let host_end_m = obstacle_m - front_m - spec.margin_m;
-    let host = match spec.host_lane_passage_m() {
-        Some(passage) => {
-            let sweep_m = traffic.obstacle_speed_m_s.max(0.0) * HORIZON_S;
-            host_lane_pass(spec, obstacle_m, passage, sweep_m)
-        }
-        None if host_end_m >= reach_m => host_tube(spec, host_end_m),
-        None => None,
-    };
+    let sweep_m = traffic.obstacle_speed_m_s.max(0.0) * HORIZON_S;
+    let host = spec
+        .host_lane_passage_m()
+        .and_then(|passage| host_lane_pass(spec, obstacle_m, passage, sweep_m))
+        .or_else(|| {
+            (host_end_m >= reach_m)
+                .then(|| host_tube(spec, host_end_m))
+                .flatten()
+        });
     if let Some(tube) = host {
         out.push(CandidateTube {
             side: CandidateSide::Host,
@@ -479,7 +481,7 @@ mod tests {
         for s in [55.0 - front_m - 0.4, 57.0, 59.0 + rear_m + 0.4] {
             assert!(inside(s, 0.32), "corridor at {s}");
             assert!(
-                !inside(s, 0.2) && !inside(s, 0.45),
+                !inside(s, 0.2) && !inside(s, -0.3),
                 "only the corridor at {s}"
             );
         }
@@ -491,6 +493,19 @@ mod tests {
         assert_eq!(road.host_lane_passage_m(), None);
         let (tubes, _) = candidates(&road, &three_lanes(vec![]), 55.0, 0.0, &at_start());
         assert!(tubes.iter().all(|c| c.side != CandidateSide::Host));
+    }
+
+    #[test]
+    fn a_corridor_too_narrow_to_pass_leaves_a_far_obstacle_s_host_lane() {
+        // 0.799 m wide at the edge: a 1 mm corridor, no room to pass.
+        let road = RoadSpec {
+            end_m: 600.0,
+            ..narrow_obstacle(0.799, -1.4505)
+        };
+        assert_eq!(road.host_lane_passage_m(), None);
+        let (tubes, _) = candidates(&road, &three_lanes(vec![]), 300.0, 0.0, &at_start());
+        let host = tubes.iter().find(|c| c.side == CandidateSide::Host);
+        assert!(host.is_some(), "the obstacle is beyond the reach");
     }
 
     #[test]

@@ -475,13 +475,14 @@ fn an_obstacle_that_leaves_room_is_passed_within_the_host_lane() {
         .fold(f64::INFINITY, f64::min);
     println!("smallest body clearance to the obstacle {clearance:.3} m");
     assert!(clearance > 0.0, "the body touched the obstacle");
-    let passed = rows
-        .last()
-        .and_then(|r| r[0].as_f64())
-        .is_some_and(|t_s| t_s * 35.0 > 55.0 + 4.0 + 2.5);
+    // At the end its rear bumper is past the obstacle's front.
+    let last = rows.last().unwrap().as_array().unwrap();
+    let end = [last[1].as_f64().unwrap(), last[2].as_f64().unwrap()];
+    let (_, rear_m) = cis_core::traffic::car_extent_m();
+    let arc_m = cis_core::traffic::arc_along_host(&road, end);
     assert!(
-        passed,
-        "the run ends before the car has passed the obstacle"
+        arc_m - rear_m > 55.0 + cis_core::road::OBSTACLE_LENGTH_M,
+        "the run ends at {arc_m:.1} m, before the car has passed the obstacle"
     );
 }
 

@@ -245,7 +245,9 @@ pub fn check_ranges(
     // The obstacle within the host lane (after the lane's width is known good).
     let lane_m = spec.lane_width_m;
     let width_m = spec.obstacle_width();
-    let room_m = ((lane_m - width_m) / 2.0).max(0.0);
+    // To the nanometre, as the road's own check: an obstacle flush with the
+    // lane's edge (3.8 m lane, 0.6 m wide, offset -1.6 m) must pass.
+    let room_m = (((lane_m - width_m) / 2.0).max(0.0) * 1e9).round() / 1e9;
     if spec.obstacle_width_m.is_some() {
         checks.push((
             &names.obstacle_width,
@@ -510,6 +512,25 @@ mod tests {
             "{text}"
         );
         std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn an_obstacle_flush_with_the_lane_edge_is_in_range_and_one_beyond_is_named() {
+        let spec = RoadSpec {
+            lane_width_m: 3.8,
+            obstacle_width_m: Some(0.6),
+            obstacle_offset_m: -1.6,
+            ..RoadSpec::default()
+        };
+        check_ranges(&spec, 0.0, &InputNames::default()).unwrap();
+        let beyond = RoadSpec {
+            obstacle_offset_m: -1.61,
+            ..spec
+        };
+        let text = check_ranges(&beyond, 0.0, &InputNames::default())
+            .unwrap_err()
+            .to_string();
+        assert_eq!(text, "--obstacle-offset: must be in [-1.6, 1.6] m, got -1.61");
     }
 
     #[test]

@@ -111,7 +111,8 @@ impl RunMetrics {
 /// What a run is judged against.
 pub struct Surroundings<'a> {
     /// The lanes the run may use, each a lane change's scenario: the CG
-    /// must be inside one's tube (or the host pass's), the body on one's road.
+    /// must be inside one's tube (or the host pass's), the body on one's
+    /// road. With `host_pass`, at least one of the two.
     pub lanes: Vec<&'a Scenario>,
     /// The pass beside the obstacle in the host lane, when the run took it
     /// (the first lane's scenario with the pass's tube). With no lane
@@ -155,7 +156,9 @@ pub fn judge_in(
         .copied()
         .chain(around.host_pass)
         .collect();
-    let first = judged[0];
+    let first = *judged
+        .first()
+        .expect("a run is judged against at least one lane or the host pass");
     let containments: Vec<_> = judged.iter().map(|l| l.tube.containment()).collect();
     let edges: Vec<_> = judged.iter().map(|l| road_edges(l)).collect();
     let vehicles = around
