@@ -530,7 +530,10 @@ mod tests {
         let text = check_ranges(&beyond, 0.0, &InputNames::default())
             .unwrap_err()
             .to_string();
-        assert_eq!(text, "--obstacle-offset: must be in [-1.6, 1.6] m, got -1.61");
+        assert_eq!(
+            text,
+            "--obstacle-offset: must be in [-1.6, 1.6] m, got -1.61"
+        );
     }
 
     #[test]
