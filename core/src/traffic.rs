@@ -230,24 +230,51 @@ pub fn host_lane_pass(
     let tr = spec.transition_m;
     let narrow_from = obstacle_m - front_m - spec.margin_m;
     let narrow_to = obstacle_m + crate::road::OBSTACLE_LENGTH_M + sweep_m + rear_m + spec.margin_m;
-    let special: Vec<f64> = [narrow_from - tr, narrow_from, narrow_to, narrow_to + tr]
-        .into_iter()
+    let n = ((spec.end_m - spec.start_m) / spec.step_m).ceil() as usize;
+    let regular = (0..=n).map(|i| spec.start_m + i as f64 * (spec.end_m - spec.start_m) / n as f64);
+    let special = [narrow_from - tr, narrow_from, narrow_to, narrow_to + tr];
+    let full = edges(spec, true, false);
+    host_lane_tube(spec, with_stations(spec, regular, &special), |s| {
+        let beside = s >= narrow_from - 1e-9 && s <= narrow_to + 1e-9;
+        if beside {
+            passage
+        } else {
+            full
+        }
+    })
+}
+
+/// The regular stations `regular` with the `special` ones inside the
+/// tube's length added, the regular ones within half a transition of a
+/// special one dropped (no sliver quadrangles), sorted.
+fn with_stations(spec: &RoadSpec, regular: impl Iterator<Item = f64>, special: &[f64]) -> Vec<f64> {
+    let tr = spec.transition_m;
+    let special: Vec<f64> = special
+        .iter()
+        .copied()
         .filter(|s| (spec.start_m..=spec.end_m).contains(s))
         .collect();
-    let n = ((spec.end_m - spec.start_m) / spec.step_m).ceil() as usize;
-    let mut stations: Vec<f64> = (0..=n)
-        .map(|i| spec.start_m + i as f64 * (spec.end_m - spec.start_m) / n as f64)
+    let mut stations: Vec<f64> = regular
         .filter(|s| special.iter().all(|p| (s - p).abs() > tr / 2.0))
         .chain(special.iter().copied())
         .collect();
     stations.sort_by(f64::total_cmp);
     stations.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
-    let full = edges(spec, true, false);
+    stations
+}
+
+/// A tube in the host lane over `stations`, the CG's lateral interval
+/// (right, left; + left) at each given by `edges_at`, ending in the host
+/// lane; `None` if it is invalid.
+fn host_lane_tube(
+    spec: &RoadSpec,
+    stations: impl IntoIterator<Item = f64>,
+    edges_at: impl Fn(f64) -> (f64, f64),
+) -> Option<DrivableTube> {
     let (left, right) = stations
-        .iter()
-        .map(|&s| {
-            let beside = s >= narrow_from - 1e-9 && s <= narrow_to + 1e-9;
-            let (r, l) = if beside { passage } else { full };
+        .into_iter()
+        .map(|s| {
+            let (r, l) = edges_at(s);
             (spec.point(s, l), spec.point(s, r))
         })
         .unzip();
@@ -288,15 +315,9 @@ fn cut_tube(spec: &RoadSpec, blocked: &[(f64, f64)]) -> Option<(DrivableTube, f6
     for &(a, b) in blocked {
         special.extend([a - tr, a, b, b + tr]);
     }
-    special.retain(|s| (spec.start_m..=spec.end_m).contains(s));
     let n = ((spec.end_m - spec.start_m) / spec.step_m).ceil() as usize;
-    let mut stations: Vec<f64> = (0..=n)
-        .map(|i| spec.start_m + i as f64 * spec.step_m)
-        .filter(|s| special.iter().all(|p| (s - p).abs() > tr / 2.0))
-        .chain(special.iter().copied())
-        .collect();
-    stations.sort_by(f64::total_cmp);
-    stations.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    let regular = (0..=n).map(|i| spec.start_m + i as f64 * spec.step_m);
+    let stations = with_stations(spec, regular, &special);
     let free_other = |s: f64| blocked.iter().all(|&(a, b)| s < a - 1e-9 || s > b + 1e-9);
     let (mut left, mut right) = (Vec::new(), Vec::new());
     let mut end_m = spec.start_m;
@@ -329,19 +350,10 @@ pub fn host_lane_to(spec: &RoadSpec, obstacle_m: f64) -> Option<DrivableTube> {
 
 /// The host lane alone, from the tube's start to `end_m`, ending in the host lane.
 fn host_tube(spec: &RoadSpec, end_m: f64) -> Option<DrivableTube> {
-    let (r, l) = edges(spec, true, false);
+    let full = edges(spec, true, false);
     let n = ((end_m - spec.start_m) / spec.step_m).ceil().max(2.0) as usize;
     let stations = (0..=n).map(|i| spec.start_m + i as f64 * (end_m - spec.start_m) / n as f64);
-    let (left, right) = stations
-        .map(|s| (spec.point(s, l), spec.point(s, r)))
-        .unzip();
-    let tube = DrivableTube {
-        left,
-        right,
-        target_lane: spec.lane_centre(0.0),
-    };
-    tube.validate(DEFAULT_MAX_QUADRANGLES).ok()?;
-    Some(tube)
+    host_lane_tube(spec, stations, |_| full)
 }
 
 #[cfg(test)]

@@ -152,35 +152,13 @@ fn d1_jitter_with_two_lanes_and_a_car_alongside_stays_inside_and_replays() {
 /// tube's transition).
 #[test]
 fn a_moving_obstacle_is_judged_where_it_is_at_each_sample() {
-    let out = out_dir("moving");
-    let output = campaign(
-        &[
-            "--runs",
-            "3",
-            "--seed",
-            "1",
-            "--jobs",
-            "2",
-            "--plant-distribution",
-            "deploy/campaign/d0.toml",
-            "--scenario-file",
-            "deploy/campaign/scenarios/moving-obstacle.toml",
-        ],
-        &out,
-    );
-    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
-    let records = lines(&runs(&out));
-    assert_eq!(records.len(), 3);
+    let records = d0_scenario_campaign("moving", "moving-obstacle.toml");
     for r in records {
         let cycles = r["decisions"]["decisions"].as_object().unwrap();
         assert!(cycles["steer outside"].as_u64().unwrap() > 0, "{r}");
         assert_eq!(r["decisions"]["side_switches"], 0);
-        let outside_m = r["metrics"]["worst_cg_outside_m"].as_f64().unwrap();
-        assert!(outside_m <= 0.0, "CG {outside_m} m outside: {r}");
-        assert!(r["metrics"]["body_obstacle_clearance_m"].as_f64().unwrap() > 0.0);
-        assert_eq!(r["passed"], true, "{r}");
+        assert_inside_and_clear(&r);
     }
-    std::fs::remove_dir_all(out).ok();
 }
 
 /// A narrow obstacle at the lane's edge is passed in the host lane, and
@@ -188,25 +166,7 @@ fn a_moving_obstacle_is_judged_where_it_is_at_each_sample() {
 /// change's tube holds only the target lane: the run would fail there).
 #[test]
 fn a_pass_in_the_host_lane_is_judged_against_its_tube() {
-    let out = out_dir("host-pass");
-    let output = campaign(
-        &[
-            "--runs",
-            "3",
-            "--seed",
-            "1",
-            "--jobs",
-            "2",
-            "--plant-distribution",
-            "deploy/campaign/d0.toml",
-            "--scenario-file",
-            "deploy/campaign/scenarios/narrow-obstacle.toml",
-        ],
-        &out,
-    );
-    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
-    let records = lines(&runs(&out));
-    assert_eq!(records.len(), 3);
+    let records = d0_scenario_campaign("host-pass", "narrow-obstacle.toml");
     for r in records {
         let cycles = r["decisions"]["decisions"].as_object().unwrap();
         assert!(cycles["steer host"].as_u64().unwrap() > 0, "{r}");
@@ -215,12 +175,44 @@ fn a_pass_in_the_host_lane_is_judged_against_its_tube() {
             serde_json::json!(["host"]),
             "{r}"
         );
-        let outside_m = r["metrics"]["worst_cg_outside_m"].as_f64().unwrap();
-        assert!(outside_m <= 0.0, "CG {outside_m} m outside: {r}");
-        assert!(r["metrics"]["body_obstacle_clearance_m"].as_f64().unwrap() > 0.0);
-        assert_eq!(r["passed"], true, "{r}");
+        assert_inside_and_clear(&r);
     }
+}
+
+/// Three D0 runs (seed 1) of `deploy/campaign/scenarios/<file>` into the
+/// directory `name`: their records (the directory is removed).
+fn d0_scenario_campaign(name: &str, file: &str) -> Vec<Value> {
+    let out = out_dir(name);
+    let scenario = format!("deploy/campaign/scenarios/{file}");
+    let output = campaign(
+        &[
+            "--runs",
+            "3",
+            "--seed",
+            "1",
+            "--jobs",
+            "2",
+            "--plant-distribution",
+            "deploy/campaign/d0.toml",
+            "--scenario-file",
+            &scenario,
+        ],
+        &out,
+    );
+    assert_eq!(output.status.code(), Some(0), "{}", say(&output));
+    let records = lines(&runs(&out));
+    assert_eq!(records.len(), 3);
     std::fs::remove_dir_all(out).ok();
+    records
+}
+
+/// The run's CG stayed inside its judged tubes, its body clear of the
+/// obstacle, and it passed.
+fn assert_inside_and_clear(r: &Value) {
+    let outside_m = r["metrics"]["worst_cg_outside_m"].as_f64().unwrap();
+    assert!(outside_m <= 0.0, "CG {outside_m} m outside: {r}");
+    assert!(r["metrics"]["body_obstacle_clearance_m"].as_f64().unwrap() > 0.0);
+    assert_eq!(r["passed"], true, "{r}");
 }
 
 /// Replays run `index` of the campaign `base` alone (`--only-run`) into

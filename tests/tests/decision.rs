@@ -142,6 +142,22 @@ impl Run {
         )
     }
 
+    /// The car's true states, one per row of the sim's trajectory.
+    fn states(&self) -> Vec<cis_core::state::StateVector> {
+        self.trajectory["trajectory"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|row| {
+                let values: Vec<f64> = row.as_array().unwrap()[1..9]
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect();
+                values.try_into().unwrap()
+            })
+            .collect()
+    }
+
     /// The car's CG lateral offset from the host lane's centre at the end, m.
     fn final_offset_m(&self) -> f64 {
         let last = self.trajectory["trajectory"]
@@ -228,15 +244,8 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
     assert_eq!(run.trajectory["brake_requests"], 50, "{}", run.context());
     // The sim's brakes stopped the car short of the obstacle, by about the
     // braking check's margin, keeping the lane (the offset above).
-    let rows = run.trajectory["trajectory"].as_array().unwrap();
-    let state_at = |row: &Value| -> cis_core::state::StateVector {
-        let values: Vec<f64> = row.as_array().unwrap()[1..9]
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        values.try_into().unwrap()
-    };
-    let last = state_at(rows.last().unwrap());
+    let states = run.states();
+    let last = *states.last().unwrap();
     assert_eq!(
         last[cis_core::state::U],
         cis_core::plant::STANDSTILL_M_S,
@@ -259,9 +268,9 @@ fn an_obstacle_at_100_m_is_braked_for_without_a_lane_change() {
     );
     let obstacle = RoadSpec::default().obstacle_footprint(100.0);
     let (params, body) = (VehicleParams::default(), BodyGeometry::default());
-    let clearance = rows
+    let clearance = states
         .iter()
-        .map(|row| polygon_clearance(&body.footprint(&params, &state_at(row)), &obstacle))
+        .map(|state| polygon_clearance(&body.footprint(&params, state), &obstacle))
         .fold(f64::INFINITY, f64::min);
     assert!(
         (clearance - margin).abs() < 1.0,
@@ -461,23 +470,16 @@ fn an_obstacle_that_leaves_room_is_passed_within_the_host_lane() {
     };
     let obstacle = road.obstacle_footprint(55.0);
     let (params, body) = (VehicleParams::default(), BodyGeometry::default());
-    let rows = run.trajectory["trajectory"].as_array().unwrap();
-    let clearance = rows
+    let states = run.states();
+    let clearance = states
         .iter()
-        .map(|row| {
-            let values: Vec<f64> = row.as_array().unwrap()[1..9]
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
-            let state: cis_core::state::StateVector = values.try_into().unwrap();
-            polygon_clearance(&body.footprint(&params, &state), &obstacle)
-        })
+        .map(|state| polygon_clearance(&body.footprint(&params, state), &obstacle))
         .fold(f64::INFINITY, f64::min);
     println!("smallest body clearance to the obstacle {clearance:.3} m");
     assert!(clearance > 0.0, "the body touched the obstacle");
     // At the end its rear bumper is past the obstacle's front.
-    let last = rows.last().unwrap().as_array().unwrap();
-    let end = [last[1].as_f64().unwrap(), last[2].as_f64().unwrap()];
+    let last = states.last().unwrap();
+    let end = [last[cis_core::state::X], last[cis_core::state::Y]];
     let (_, rear_m) = cis_core::traffic::car_extent_m();
     let arc_m = cis_core::traffic::arc_along_host(&road, end);
     assert!(
